@@ -1,0 +1,14 @@
+# projection: poses, camera model, meshes, Embree ray scene, anchor masks, overlay. No gRPC here.
+add_library(spacevla_projection STATIC
+  src/pose.cpp
+  src/camera.cpp
+  src/mesh.cpp
+  src/ray_scene.cpp
+  src/anchor_mask.cpp
+  src/overlay.cpp
+  src/image_io.cpp
+  src/preview.cpp)
+target_include_directories(spacevla_projection PUBLIC include)
+target_link_libraries(spacevla_projection
+  PUBLIC Eigen3::Eigen embree opencv_core
+  PRIVATE assimp::assimp opencv_imgproc opencv_imgcodecs)

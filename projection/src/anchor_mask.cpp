@@ -1,0 +1,318 @@
+#include "spacevla/projection/anchor_mask.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace spacevla::projection {
+namespace {
+
+// Silhouette samples for the projected-sphere box. The sampled polygon is inscribed in the true
+// outline, so the sample circle is enlarged by 1/cos(pi/N) to circumscribe it.
+constexpr int kSilhouetteSamples = 32;
+
+void reset_mask(const cv::Rect& roi, AnchorMask* out) {
+  out->roi = roi;
+  const size_t needed = static_cast<size_t>(roi.area());
+  if (out->storage.size() < needed) out->storage.resize(needed);
+  out->roi_mask = cv::Mat1b(roi.height, roi.width, out->storage.data());
+  std::fill_n(out->storage.begin(), needed, uint8_t{0});
+  out->bbox = cv::Rect();
+  out->pixel_count = 0;
+  out->occluded_pixel_count = 0;
+  out->occluded = false;
+  out->visible_fraction = 0;
+}
+
+void init_ray(RTCRayHit* rh, const Eigen::Vector3f& org, const Eigen::Vector3f& dir, float t_near, float t_far) {
+  rh->ray.org_x = org.x();
+  rh->ray.org_y = org.y();
+  rh->ray.org_z = org.z();
+  rh->ray.dir_x = dir.x();
+  rh->ray.dir_y = dir.y();
+  rh->ray.dir_z = dir.z();
+  rh->ray.tnear = t_near;
+  rh->ray.tfar = t_far;
+  rh->ray.time = 0;
+  rh->ray.mask = 0xFFFFFFFFu;
+  rh->ray.id = 0;
+  rh->ray.flags = 0;
+  rh->hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh->hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+}
+
+// Grows the tight box and count for an on pixel at image coordinates (u, v).
+struct BoxAccumulator {
+  int u0 = std::numeric_limits<int>::max(), v0 = std::numeric_limits<int>::max(), u1 = -1, v1 = -1, count = 0;
+  void add(int u, int v) {
+    u0 = std::min(u0, u);
+    v0 = std::min(v0, v);
+    u1 = std::max(u1, u);
+    v1 = std::max(v1, v);
+    ++count;
+  }
+  void write(AnchorMask* out) const {
+    out->pixel_count = count;
+    out->bbox = count ? cv::Rect(u0, v0, u1 - u0 + 1, v1 - v0 + 1) : cv::Rect();
+  }
+};
+
+// True when the anchor origin is hidden: something lies on the segment camera -> origin, short of the
+// origin by more than half the radius (the anchor sits on a surface, which must not hide itself).
+bool centre_occluded(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor) {
+  const Vector3d o = camera.T_world_cam.translation();
+  const Vector3d to = anchor.p_world - o;
+  const double dist = to.norm();
+  const double t_far = dist - 0.5 * anchor.radius_m;
+  if (t_far <= 0) return false;
+  return scene.cast(o, to / dist, 0.0, t_far).hit;
+}
+
+}  // namespace
+
+bool AnchorMask::on(int u, int v) const {
+  if (!roi.contains(cv::Point(u, v))) return false;
+  return roi_mask(v - roi.y, u - roi.x) != 0;
+}
+
+cv::Mat1b AnchorMask::full_frame(int width, int height) const {
+  cv::Mat1b full(height, width, uint8_t{0});
+  if (roi.area() > 0) roi_mask.copyTo(full(roi));
+  return full;
+}
+
+AnchorMask AnchorMask::clone() const {
+  AnchorMask copy = *this;
+  copy.storage.assign(storage.begin(), storage.begin() + roi.area());
+  copy.roi_mask = cv::Mat1b(roi.height, roi.width, copy.storage.data());
+  return copy;
+}
+
+cv::Rect projected_sphere_roi(const Camera& camera, const Vector3d& c_cam, double radius_m) {
+  const int W = camera.intrinsics.width, H = camera.intrinsics.height;
+  const cv::Rect image(0, 0, W, H);
+  if (c_cam.z() + radius_m <= 0) return {};                    // entirely behind the camera
+  const double d = c_cam.norm();
+  // Crosses (or nearly touches) the camera plane: its projection is unbounded; trace everything.
+  if (c_cam.z() - radius_m <= 1e-3 * radius_m || d <= radius_m * 1.0001) return image;
+  const Vector3d axis = c_cam / d;
+  const double shrink = 1.0 - (radius_m * radius_m) / (d * d);
+  const Vector3d circle_centre = c_cam * shrink;
+  const double circle_radius = radius_m * std::sqrt(shrink) / std::cos(M_PI / kSilhouetteSamples);
+  const Vector3d e1 = axis.unitOrthogonal();
+  const Vector3d e2 = axis.cross(e1);
+  double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
+  for (int i = 0; i < kSilhouetteSamples; ++i) {
+    const double theta = 2.0 * M_PI * i / kSilhouetteSamples;
+    const Vector3d p = circle_centre + circle_radius * (std::cos(theta) * e1 + std::sin(theta) * e2);
+    Vector2d uv;
+    if (!camera.project_cam(p, &uv)) return image;
+    u0 = std::min(u0, uv.x());
+    v0 = std::min(v0, uv.y());
+    u1 = std::max(u1, uv.x());
+    v1 = std::max(v1, uv.y());
+  }
+  // One pixel of margin for distortion between samples; pixel centres are integers.
+  const int iu0 = static_cast<int>(std::floor(std::max(u0 - 1.0, -1.0)));
+  const int iv0 = static_cast<int>(std::floor(std::max(v0 - 1.0, -1.0)));
+  const int iu1 = static_cast<int>(std::ceil(std::min(u1 + 1.0, W + 1.0)));
+  const int iv1 = static_cast<int>(std::ceil(std::min(v1 + 1.0, H + 1.0)));
+  return cv::Rect(cv::Point(iu0, iv0), cv::Point(iu1 + 1, iv1 + 1)) & image;
+}
+
+Eigen::Vector3f MaskRenderer::direction(const Camera& camera, int u, int v) const {
+  if (directions_ != nullptr) return (*directions_)[static_cast<size_t>(v) * camera.intrinsics.width + u];
+  const Intrinsics& K = camera.intrinsics;
+  return Eigen::Vector3f(static_cast<float>((u - K.cx) / K.fx), static_cast<float>((v - K.cy) / K.fy), 1.0f)
+      .normalized();
+}
+
+void MaskRenderer::render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
+                          AnchorMask* out) {
+  directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
+  const Vector3d c_cam = camera.T_world_cam.inverse() * anchor.p_world;
+  out->centre_in_front = c_cam.z() > 0;
+  if (out->centre_in_front) camera.project_cam(c_cam, &out->centre_px);
+  if (mode == MaskMode::kDisk) {
+    const bool hidden = out->centre_in_front && centre_occluded(scene, camera, anchor);
+    if (hidden) {
+      reset_mask(cv::Rect(), out);
+    } else {
+      disk(camera, c_cam, anchor, out);
+    }
+    out->occluded = hidden;
+    out->visible_fraction = out->pixel_count > 0 ? 1.0 : 0.0;
+    return;
+  }
+  decal(scene, camera, c_cam, anchor, out);
+  out->occluded = out->centre_in_front && centre_occluded(scene, camera, anchor);
+}
+
+void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam,
+                         const MaskAnchor& anchor, AnchorMask* out) {
+  const cv::Rect roi = projected_sphere_roi(camera, c_cam, anchor.radius_m);
+  reset_mask(roi, out);
+  if (roi.area() == 0) return;
+
+  const Eigen::Matrix3f R_world_cam = camera.T_world_cam.linear().cast<float>();
+  const Eigen::Vector3f o_world = camera.T_world_cam.translation().cast<float>();
+  const Eigen::Vector3f c = c_cam.cast<float>();
+  const Eigen::Vector3f c_world = anchor.p_world.cast<float>();
+  const float r2 = static_cast<float>(anchor.radius_m * anchor.radius_m);
+  const float c_norm2_minus_r2 = c.squaredNorm() - r2;
+
+  const size_t max_rays = static_cast<size_t>(roi.area());
+  if (rays_.size() < max_rays) {
+    rays_.resize(max_rays);
+    ray_pixel_.resize(max_rays);
+    ray_t_enter_.resize(max_rays);
+    ray_t_exit_.resize(max_rays);
+  }
+  // Only pixels whose ray meets the anchor sphere can be on; the rest are never traced.
+  size_t n = 0;
+  for (int v = roi.y; v < roi.y + roi.height; ++v) {
+    for (int u = roi.x; u < roi.x + roi.width; ++u) {
+      const Eigen::Vector3f d = direction(camera, u, v);
+      const float b = d.dot(c);
+      const float disc = b * b - c_norm2_minus_r2;
+      if (disc < 0) continue;
+      const float s = std::sqrt(disc);
+      const float t_exit = b + s;
+      if (t_exit <= 0) continue;
+      init_ray(&rays_[n], o_world, R_world_cam * d, 0.0f, t_exit * (1.0f + 1e-5f));
+      ray_pixel_[n] = (v - roi.y) * roi.width + (u - roi.x);
+      ray_t_enter_[n] = b - s;
+      ray_t_exit_[n] = t_exit;
+      ++n;
+    }
+  }
+  scene.cast_stream(rays_.data(), n);
+
+  BoxAccumulator box;
+  size_t n_second = 0;  // rays whose first hit is in front of the sphere: is a decal hidden behind?
+  for (size_t i = 0; i < n; ++i) {
+    RTCRayHit& rh = rays_[i];
+    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+    const Eigen::Vector3f dir(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
+    const Eigen::Vector3f p = o_world + rh.ray.tfar * dir;
+    const int local = ray_pixel_[i];
+    if ((p - c_world).squaredNorm() <= r2) {
+      out->storage[static_cast<size_t>(local)] = 255;
+      box.add(roi.x + local % roi.width, roi.y + local / roi.width);
+    } else if (rh.ray.tfar < ray_t_enter_[i]) {
+      // Something in front of the sphere: re-trace the ray's stretch inside the sphere to learn
+      // whether a decal pixel is hidden there. Slot n_second <= i is already consumed.
+      init_ray(&rays_[n_second], o_world, dir, std::max(0.0f, ray_t_enter_[i]), ray_t_exit_[i] * (1.0f + 1e-5f));
+      ++n_second;
+    }
+  }
+  box.write(out);
+  if (n_second > 0) {
+    scene.cast_stream(rays_.data(), n_second);
+    for (size_t i = 0; i < n_second; ++i) {
+      const RTCRayHit& rh = rays_[i];
+      if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+      const Eigen::Vector3f p = o_world + rh.ray.tfar * Eigen::Vector3f(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
+      if ((p - c_world).squaredNorm() <= r2) ++out->occluded_pixel_count;
+    }
+  }
+  const int total = out->pixel_count + out->occluded_pixel_count;
+  out->visible_fraction = total > 0 ? static_cast<double>(out->pixel_count) / total : 0.0;
+}
+
+void MaskRenderer::disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, AnchorMask* out) {
+  const cv::Rect roi = out->centre_in_front ? projected_sphere_roi(camera, c_cam, anchor.radius_m) : cv::Rect();
+  reset_mask(roi, out);
+  if (roi.area() == 0) return;
+  // Projected radius: mean distance of the (unenlarged) silhouette from the projected centre.
+  const double d = c_cam.norm();
+  double radius_px;
+  if (d <= anchor.radius_m * 1.0001 || c_cam.z() - anchor.radius_m <= 0) {
+    radius_px = std::max(camera.intrinsics.width, camera.intrinsics.height);  // camera inside the sphere
+  } else {
+    const Vector3d axis = c_cam / d;
+    const double shrink = 1.0 - (anchor.radius_m * anchor.radius_m) / (d * d);
+    const Vector3d e1 = axis.unitOrthogonal(), e2 = axis.cross(e1);
+    double sum = 0;
+    for (int i = 0; i < kSilhouetteSamples; ++i) {
+      const double theta = 2.0 * M_PI * i / kSilhouetteSamples;
+      Vector2d uv;
+      camera.project_cam(c_cam * shrink + anchor.radius_m * std::sqrt(shrink) *
+                                              (std::cos(theta) * e1 + std::sin(theta) * e2), &uv);
+      sum += (uv - out->centre_px).norm();
+    }
+    radius_px = sum / kSilhouetteSamples;
+  }
+  const double r2 = radius_px * radius_px;
+  BoxAccumulator box;
+  for (int v = roi.y; v < roi.y + roi.height; ++v) {
+    for (int u = roi.x; u < roi.x + roi.width; ++u) {
+      const double du = u - out->centre_px.x(), dv = v - out->centre_px.y();
+      if (du * du + dv * dv > r2) continue;
+      out->roi_mask(v - roi.y, u - roi.x) = 255;
+      box.add(u, v);
+    }
+  }
+  box.write(out);
+}
+
+void MaskRenderer::depth_pass(const RayScene& scene, const Camera& camera) {
+  directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
+  const int W = camera.intrinsics.width, H = camera.intrinsics.height;
+  const size_t n = static_cast<size_t>(W) * H;
+  if (rays_.size() < n) {
+    rays_.resize(n);
+    ray_pixel_.resize(n);
+    ray_t_enter_.resize(n);
+    ray_t_exit_.resize(n);
+  }
+  depth_points_.resize(n);
+  depth_hit_.resize(n);
+  const Eigen::Matrix3f R = camera.T_world_cam.linear().cast<float>();
+  const Eigen::Vector3f o = camera.T_world_cam.translation().cast<float>();
+  for (int v = 0; v < H; ++v) {
+    for (int u = 0; u < W; ++u) {
+      init_ray(&rays_[static_cast<size_t>(v) * W + u], o, R * direction(camera, u, v), 0.0f,
+               std::numeric_limits<float>::infinity());
+    }
+  }
+  scene.cast_stream(rays_.data(), n);
+  for (size_t i = 0; i < n; ++i) {
+    const RTCRayHit& rh = rays_[i];
+    depth_hit_[i] = rh.hit.geomID != RTC_INVALID_GEOMETRY_ID;
+    depth_points_[i] = o + rh.ray.tfar * Eigen::Vector3f(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
+  }
+}
+
+void MaskRenderer::decal_from_depth_pass(const Camera& camera, const MaskAnchor& anchor, AnchorMask* out) const {
+  const int W = camera.intrinsics.width, H = camera.intrinsics.height;
+  reset_mask(cv::Rect(0, 0, W, H), out);
+  const Eigen::Vector3f c = anchor.p_world.cast<float>();
+  const float r2 = static_cast<float>(anchor.radius_m * anchor.radius_m);
+  BoxAccumulator box;
+  for (int v = 0; v < H; ++v) {
+    for (int u = 0; u < W; ++u) {
+      const size_t i = static_cast<size_t>(v) * W + u;
+      if (depth_hit_[i] && (depth_points_[i] - c).squaredNorm() <= r2) {
+        out->storage[i] = 255;
+        box.add(u, v);
+      }
+    }
+  }
+  box.write(out);
+  const int total = out->pixel_count;
+  out->visible_fraction = total > 0 ? 1.0 : 0.0;
+}
+
+const AnchorMask* FixedMaskStore::find(const std::string& key) const {
+  auto it = masks_.find(key);
+  return it == masks_.end() ? nullptr : &it->second;
+}
+
+void FixedMaskStore::erase_prefix(const std::string& prefix) {
+  for (auto it = masks_.lower_bound(prefix); it != masks_.end() && it->first.compare(0, prefix.size(), prefix) == 0;) {
+    it = masks_.erase(it);
+  }
+}
+
+}  // namespace spacevla::projection

@@ -1,0 +1,50 @@
+#include "spacevla/projection/image_io.hpp"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+
+namespace spacevla::projection {
+
+std::string encode_png_rgb(const cv::Mat3b& rgb) {
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  std::vector<uint8_t> buf;
+  if (!cv::imencode(".png", bgr, buf)) throw std::runtime_error("PNG encoding failed");
+  return std::string(buf.begin(), buf.end());
+}
+
+std::string encode_png_gray(const cv::Mat1b& gray) {
+  std::vector<uint8_t> buf;
+  if (!cv::imencode(".png", gray, buf)) throw std::runtime_error("PNG encoding failed");
+  return std::string(buf.begin(), buf.end());
+}
+
+void write_png_rgb(const std::string& path, const cv::Mat3b& rgb) {
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  if (!cv::imwrite(path, bgr)) throw std::runtime_error("cannot write PNG '" + path + "'");
+}
+
+cv::Mat3b decode_png_rgb(const std::string& bytes) {
+  const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
+  const cv::Mat bgr = cv::imdecode(raw, cv::IMREAD_COLOR);
+  if (bgr.empty()) throw std::runtime_error("data is not a decodable PNG image");
+  cv::Mat3b rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  return rgb;
+}
+
+cv::Mat3b contact_sheet(const std::vector<cv::Mat3b>& tiles, int columns, int gap_px) {
+  if (tiles.empty()) return {};
+  const int w = tiles[0].cols, h = tiles[0].rows;
+  const int rows = (static_cast<int>(tiles.size()) + columns - 1) / columns;
+  cv::Mat3b sheet(gap_px + rows * (h + gap_px), gap_px + columns * (w + gap_px), cv::Vec3b(24, 24, 24));
+  for (size_t i = 0; i < tiles.size(); ++i) {
+    const int r = static_cast<int>(i) / columns, c = static_cast<int>(i) % columns;
+    tiles[i].copyTo(sheet(cv::Rect(gap_px + c * (w + gap_px), gap_px + r * (h + gap_px), w, h)));
+  }
+  return sheet;
+}
+
+}  // namespace spacevla::projection
