@@ -25,6 +25,8 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 

@@ -55,3 +55,8 @@ target_compile_options(spacevla_protos PRIVATE -w)
 file(WRITE "${py_out}/spacevla/__init__.py" "")
 file(WRITE "${py_out}/spacevla/v1/__init__.py" "")
 add_custom_target(spacevla_python_stubs ALL DEPENDS ${py_gen})
+
+# Proto <-> projection conversions with validation (the one place proto quaternions are read).
+add_library(spacevla_wire STATIC convert/src/convert.cpp)
+target_include_directories(spacevla_wire PUBLIC convert/include)
+target_link_libraries(spacevla_wire PUBLIC spacevla_protos spacevla_projection)

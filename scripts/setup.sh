@@ -12,6 +12,7 @@ PACKAGES=(
   libmujoco-dev libqhull-dev                # MuJoCo's CMake target names /usr/include/libqhull_r
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libosmesa6-dev   # headless GL through Mesa
   python3 python3-grpcio python3-protobuf   # the example remote client
+  libcli11-dev nlohmann-json3-dev           # command lines, JSON (benchmarks, asset manifest)
   openssl                                   # the TLS test makes a self-signed certificate
 )
 

@@ -1,0 +1,107 @@
+// AnchorEngine: the anchor server's logic as an in-process library. The gRPC service
+// (service.hpp) is a thin adapter over it; the episode runner may call it directly.
+//
+// Inputs and outputs are the spacevla.v1 messages; every method validates its request at this
+// boundary and returns INVALID_ARGUMENT / NOT_FOUND / ALREADY_EXISTS with a message that names the
+// offending field. Writes reach SQLite (store.hpp) before a method returns OK.
+//
+// Thread safety: all methods may be called concurrently. Each scene has its own mutex, so masks for
+// different scenes render in parallel.
+#pragma once
+
+#include <grpcpp/support/status.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <shared_mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "spacevla/anchor_server/store.hpp"
+#include "spacevla/projection/mesh.hpp"
+#include "spacevla/v1/anchor.pb.h"
+
+namespace spacevla::anchor_server {
+
+struct EngineOptions {
+  std::string db_path = "anchors.db";  // SQLite file; ":memory:" for a throwaway server
+  std::string assets_dir;              // holds meshes/<asset>.obj
+  double default_radius_m = 0.02;
+  double max_radius_m = 1.0;           // radii above this are rejected as absurd
+  size_t max_objects_per_scene = 256;
+  size_t max_anchors_per_scene = 1024;
+};
+
+class AnchorEngine {
+ public:
+  // Opens the store and rebuilds every stored scene. Throws StoreError or MeshError (naming the scene
+  // and object) when the stored state cannot be restored.
+  explicit AnchorEngine(EngineOptions options);
+  ~AnchorEngine();
+
+  grpc::Status CreateScene(const v1::CreateSceneRequest& req, v1::Scene* out);
+  grpc::Status GetScene(const v1::GetSceneRequest& req, v1::Scene* out);
+  grpc::Status ListScenes(const v1::ListScenesRequest& req, v1::ListScenesResponse* out);
+  grpc::Status DeleteScene(const v1::DeleteSceneRequest& req, v1::DeleteSceneResponse* out);
+  grpc::Status AddObject(const v1::AddObjectRequest& req, v1::Scene* out);
+  grpc::Status SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Scene* out);
+  grpc::Status SetStage(const v1::SetStageRequest& req, v1::Scene* out);
+
+  grpc::Status CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor* out);
+  grpc::Status GetAnchor(const v1::GetAnchorRequest& req, v1::Anchor* out);
+  grpc::Status ListAnchors(const v1::ListAnchorsRequest& req, v1::ListAnchorsResponse* out);
+  grpc::Status UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor* out);
+  grpc::Status DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::DeleteAnchorResponse* out);
+
+  grpc::Status Raycast(const v1::RaycastRequest& req, v1::RaycastResponse* out);
+  grpc::Status RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out);
+
+  // WatchAnchors support. Snapshot: one SNAPSHOT event per current anchor of the scene, and the
+  // revision it reflects. WaitEvents: appends the scene's events after *revision, waiting up to
+  // `timeout` for any event, and advances *revision to the latest one seen; false when the caller
+  // fell too far behind (events were dropped) and must take a new snapshot.
+  grpc::Status Snapshot(const std::string& scene_id, std::vector<v1::AnchorEvent>* events, uint64_t* revision);
+  bool WaitEvents(const std::string& scene_id, uint64_t* revision, std::chrono::milliseconds timeout,
+                  std::vector<v1::AnchorEvent>* events);
+  // Wakes every waiter; WaitEvents returns at once from then on.
+  void Shutdown();
+  bool shutting_down() const;
+
+  const EngineOptions& options() const { return options_; }
+
+ private:
+  struct SceneState;
+  std::shared_ptr<SceneState> find_scene(const std::string& scene_id) const;
+  std::shared_ptr<SceneState> scene_of_anchor(const std::string& anchor_id, std::string* scene_id) const;
+  grpc::Status load_object(const v1::SceneObject& object, const std::string& field, StoredObject* stored,
+                           std::shared_ptr<const projection::TriMesh>* mesh, std::string* upload);
+  void publish(const std::string& scene_id, v1::AnchorEvent event);
+
+  EngineOptions options_;
+  AnchorStore store_;
+  projection::MeshCache meshes_;
+
+  mutable std::shared_mutex scenes_mutex_;
+  std::map<std::string, std::shared_ptr<SceneState>> scenes_;
+  mutable std::mutex anchor_index_mutex_;  // innermost lock
+  std::unordered_map<std::string, std::string> scene_by_anchor_;
+
+  mutable std::mutex events_mutex_;
+  std::condition_variable events_cv_;
+  struct Event {
+    uint64_t revision;
+    std::string scene_id;
+    v1::AnchorEvent event;
+  };
+  std::deque<Event> events_;  // the most recent kMaxEvents
+  uint64_t revision_ = 0;
+  bool shutdown_ = false;
+};
+
+}  // namespace spacevla::anchor_server
