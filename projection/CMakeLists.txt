@@ -7,8 +7,9 @@ add_library(spacevla_projection STATIC
   src/anchor_mask.cpp
   src/overlay.cpp
   src/image_io.cpp
-  src/preview.cpp)
+  src/preview.cpp
+  src/asset_catalog.cpp)
 target_include_directories(spacevla_projection PUBLIC include)
 target_link_libraries(spacevla_projection
   PUBLIC Eigen3::Eigen embree opencv_core
-  PRIVATE assimp::assimp opencv_imgproc opencv_imgcodecs)
+  PRIVATE assimp::assimp opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json)

@@ -1,1 +1,10 @@
-# tests
+# GoogleTest suites, one folder per library folder. Each folder's CMakeLists.txt registers its own
+# executables with gtest_discover_tests.
+include(GoogleTest)
+
+# Subfolders add themselves here when they exist.
+foreach(suite projection anchor_server python experiments)
+  if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${suite}/CMakeLists.txt")
+    add_subdirectory(${suite})
+  endif()
+endforeach()
