@@ -1,1 +1,8 @@
-# bench
+# Benchmarks: each prints JSON and measures its own baseline in the same run (ratios, not absolutes).
+add_executable(bench_masks bench_masks.cpp)
+target_link_libraries(bench_masks PRIVATE spacevla_projection nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_masks PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+
+add_executable(bench_render_masks_grpc bench_render_masks_grpc.cpp)
+target_link_libraries(bench_render_masks_grpc PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_render_masks_grpc PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <iomanip>
 #include <random>
 #include <sstream>
 
@@ -50,7 +51,7 @@ std::string new_anchor_id() {
   static std::mt19937_64 rng{std::random_device{}()};
   std::lock_guard<std::mutex> lock(mutex);
   std::ostringstream id;
-  id << "anc_" << std::hex << (rng() & 0xFFFFFFFFFFFFull);
+  id << "anc_" << std::hex << std::setw(12) << std::setfill('0') << (rng() & 0xFFFFFFFFFFFFull);
   return id.str();
 }
 

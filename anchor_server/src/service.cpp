@@ -21,8 +21,13 @@ Status AnchorServiceImpl::admit(ServerContext* context) const {
   const auto& metadata = context->client_metadata();
   auto it = metadata.find("authorization");
   if (it == metadata.end()) return Status(StatusCode::UNAUTHENTICATED, "authorization: missing 'Bearer <token>' metadata");
-  const std::string value(it->second.data(), it->second.size());
-  if (value != "Bearer " + bearer_token_) return Status(StatusCode::UNAUTHENTICATED, "authorization: token not accepted");
+  const std::string expected = "Bearer " + bearer_token_;
+  // Constant-time over the expected length: the comparison must not leak how many bytes matched.
+  unsigned char diff = it->second.size() == expected.size() ? 0 : 1;
+  for (size_t i = 0; i < expected.size(); ++i) {
+    diff |= static_cast<unsigned char>(expected[i] ^ (i < it->second.size() ? it->second.data()[i] : 0));
+  }
+  if (diff != 0) return Status(StatusCode::UNAUTHENTICATED, "authorization: token not accepted");
   return Status::OK;
 }
 

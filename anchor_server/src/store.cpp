@@ -38,7 +38,8 @@ CREATE TABLE IF NOT EXISTS anchors (
   active INTEGER NOT NULL,
   author TEXT NOT NULL,
   created_unix_ms INTEGER NOT NULL,
-  updated_unix_ms INTEGER NOT NULL);
+  updated_unix_ms INTEGER NOT NULL,
+  seq INTEGER NOT NULL);
 )sql";
 
 // seq keeps objects in registration order.
@@ -230,8 +231,10 @@ std::string AnchorStore::get_mesh(const std::string& mesh_key) const {
 
 void AnchorStore::upsert_anchor(const StoredAnchor& a) {
   auto f = [this](const std::string& w) { fail(w); };
+  // seq keeps creation order across updates (REPLACE deletes and re-inserts the row).
   Statement s(db_, "INSERT OR REPLACE INTO anchors VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13,"
-                   " ?14, ?15, ?16)", f);
+                   " ?14, ?15, ?16, COALESCE((SELECT seq FROM anchors WHERE anchor_id = ?1),"
+                   " (SELECT COALESCE(MAX(seq), 0) + 1 FROM anchors)))", f);
   s.text(1, a.anchor_id).text(2, a.scene_id).integer(3, a.kind).text(4, a.parent_object_id).pose(5, a.T_parent_anchor);
   s.real(12, a.radius_m).integer(13, a.active ? 1 : 0).text(14, a.author);
   s.integer(15, a.created_unix_ms).integer(16, a.updated_unix_ms).run();
@@ -265,7 +268,7 @@ std::vector<StoredAnchor> AnchorStore::load_anchors() const {
   auto f = [this](const std::string& w) { fail(w); };
   std::vector<StoredAnchor> anchors;
   Statement s(db_, "SELECT anchor_id, scene_id, kind, parent_object_id, tx, ty, tz, qw, qx, qy, qz, radius_m,"
-                   " active, author, created_unix_ms, updated_unix_ms FROM anchors ORDER BY created_unix_ms, anchor_id", f);
+                   " active, author, created_unix_ms, updated_unix_ms FROM anchors ORDER BY seq", f);
   while (s.step()) {
     StoredAnchor a;
     a.anchor_id = s.col_text(0);

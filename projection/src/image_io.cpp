@@ -7,6 +7,7 @@
 namespace spacevla::projection {
 
 std::string encode_png_rgb(const cv::Mat3b& rgb) {
+  if (rgb.empty()) throw std::runtime_error("cannot encode an empty image as PNG");
   cv::Mat bgr;
   cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
   std::vector<uint8_t> buf;
@@ -15,20 +16,34 @@ std::string encode_png_rgb(const cv::Mat3b& rgb) {
 }
 
 std::string encode_png_gray(const cv::Mat1b& gray) {
+  if (gray.empty()) throw std::runtime_error("cannot encode an empty image as PNG");
   std::vector<uint8_t> buf;
   if (!cv::imencode(".png", gray, buf)) throw std::runtime_error("PNG encoding failed");
   return std::string(buf.begin(), buf.end());
 }
 
 void write_png_rgb(const std::string& path, const cv::Mat3b& rgb) {
+  if (rgb.empty()) throw std::runtime_error("cannot write an empty image to '" + path + "'");
   cv::Mat bgr;
   cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
-  if (!cv::imwrite(path, bgr)) throw std::runtime_error("cannot write PNG '" + path + "'");
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, bgr);
+  } catch (const cv::Exception& e) {  // e.g. no encoder for the path's extension
+    throw std::runtime_error("cannot write PNG '" + path + "': " + e.what());
+  }
+  if (!ok) throw std::runtime_error("cannot write PNG '" + path + "'");
 }
 
 cv::Mat3b decode_png_rgb(const std::string& bytes) {
+  if (bytes.empty()) throw std::runtime_error("PNG data is empty");
   const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
-  const cv::Mat bgr = cv::imdecode(raw, cv::IMREAD_COLOR);
+  cv::Mat bgr;
+  try {
+    bgr = cv::imdecode(raw, cv::IMREAD_COLOR);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error(std::string("data is not a decodable PNG image: ") + e.what());
+  }
   if (bgr.empty()) throw std::runtime_error("data is not a decodable PNG image");
   cv::Mat3b rgb;
   cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);

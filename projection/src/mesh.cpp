@@ -91,7 +91,7 @@ TriMesh load_mesh_file(const std::string& path, double scale, const MeshLimits& 
 }
 
 std::string content_hash(const std::string& bytes) {
-  uint64_t h = 1469598103934665603ull;
+  uint64_t h = 14695981039346656037ull;  // FNV-1a 64 offset basis
   for (unsigned char c : bytes) {
     h ^= c;
     h *= 1099511628211ull;
@@ -103,6 +103,7 @@ std::string content_hash(const std::string& bytes) {
 
 std::shared_ptr<const TriMesh> MeshCache::from_bytes(const std::string& bytes, const std::string& format, double scale) {
   std::ostringstream key;
+  key.precision(17);  // round-trip precision: distinct scales must not share a key
   key << content_hash(bytes) << ':' << bytes.size() << ':' << format << ':' << scale;
   {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -1,0 +1,16 @@
+add_executable(experiments_tests demo_test.cpp)
+target_link_libraries(experiments_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json
+  opencv_imgcodecs)
+target_compile_definitions(experiments_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+gtest_discover_tests(experiments_tests DISCOVERY_TIMEOUT 60)
+
+# The command line as a user types it.
+add_test(NAME spacevla_cli_help COMMAND spacevla --help)
+add_test(NAME spacevla_cli_demo_short COMMAND spacevla demo --frames 3 --size 96 72
+  --out ${CMAKE_CURRENT_BINARY_DIR}/cli_demo)
+add_test(NAME spacevla_cli_rejects_bad_mode COMMAND spacevla demo --mode sparkles)
+set_tests_properties(spacevla_cli_rejects_bad_mode PROPERTIES WILL_FAIL TRUE)
+add_test(NAME spacevla_anchors_cli_dead_server
+  COMMAND spacevla anchors --server 127.0.0.1:1 list --scene nope)
+set_tests_properties(spacevla_anchors_cli_dead_server PROPERTIES
+  PASS_REGULAR_EXPRESSION "ListAnchors failed: (UNAVAILABLE|DEADLINE_EXCEEDED)")
