@@ -231,6 +231,9 @@ int run_demo(const DemoOptions& options) {
     cv::Mat3b tile;
     const double scale = 240.0 / std::max(options.width, options.height);
     cv::resize(frame, tile, cv::Size(), scale, scale, cv::INTER_AREA);
+    // Caption: frame index and stage, so the sheet reads without the log.
+    const std::string caption = "#" + std::to_string(i) + (resp.stage() == v1::POST_GRASP ? "  post-grasp" : "  pre-grasp");
+    cv::putText(tile, caption, cv::Point(6, 16), cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(20, 20, 20), 1, cv::LINE_AA);
     tiles.push_back(tile);
   }
 
