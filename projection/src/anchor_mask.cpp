@@ -10,6 +10,7 @@ namespace {
 // Silhouette samples for the projected-sphere box. The sampled polygon is inscribed in the true
 // outline, so the sample circle is enlarged by 1/cos(pi/N) to circumscribe it.
 constexpr int kSilhouetteSamples = 32;
+constexpr int kTile = 4;  // ray emission tile, pixels
 
 void reset_mask(const cv::Rect& roi, AnchorMask* out) {
   out->roi = roi;
@@ -39,6 +40,24 @@ void init_ray(RTCRayHit* rh, const Eigen::Vector3f& org, const Eigen::Vector3f& 
   rh->ray.flags = 0;
   rh->hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh->hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+}
+
+// Lane `l` of a 16-wide packet: the same fields init_ray sets for a single ray.
+void set_lane(RTCRayHit16* p, int l, const Eigen::Vector3f& org, const Eigen::Vector3f& dir, float t_near, float t_far) {
+  p->ray.org_x[l] = org.x();
+  p->ray.org_y[l] = org.y();
+  p->ray.org_z[l] = org.z();
+  p->ray.dir_x[l] = dir.x();
+  p->ray.dir_y[l] = dir.y();
+  p->ray.dir_z[l] = dir.z();
+  p->ray.tnear[l] = t_near;
+  p->ray.tfar[l] = t_far;
+  p->ray.time[l] = 0;
+  p->ray.mask[l] = 0xFFFFFFFFu;
+  p->ray.id[l] = 0;
+  p->ray.flags[l] = 0;
+  p->hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
+  p->hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
 }
 
 // Grows the tight box and count for an on pixel at image coordinates (u, v).
@@ -112,11 +131,12 @@ cv::Rect projected_sphere_roi(const Camera& camera, const Vector3d& c_cam, doubl
     u1 = std::max(u1, uv.x());
     v1 = std::max(v1, uv.y());
   }
-  // One pixel of margin for distortion between samples; pixel centres are integers.
-  const int iu0 = static_cast<int>(std::floor(std::max(u0 - 1.0, -1.0)));
-  const int iv0 = static_cast<int>(std::floor(std::max(v0 - 1.0, -1.0)));
-  const int iu1 = static_cast<int>(std::ceil(std::min(u1 + 1.0, W + 1.0)));
-  const int iv1 = static_cast<int>(std::ceil(std::min(v1 + 1.0, H + 1.0)));
+  // One pixel of margin for distortion between samples; pixel centres are integers. Clamped on both
+  // sides before the cast: a sphere far out of view can project beyond int's range.
+  const int iu0 = static_cast<int>(std::floor(std::clamp(u0 - 1.0, -1.0, W + 1.0)));
+  const int iv0 = static_cast<int>(std::floor(std::clamp(v0 - 1.0, -1.0, H + 1.0)));
+  const int iu1 = static_cast<int>(std::ceil(std::clamp(u1 + 1.0, -1.0, W + 1.0)));
+  const int iv1 = static_cast<int>(std::ceil(std::clamp(v1 + 1.0, -1.0, H + 1.0)));
   return cv::Rect(cv::Point(iu0, iv0), cv::Point(iu1 + 1, iv1 + 1)) & image;
 }
 
@@ -159,51 +179,64 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
   const Eigen::Vector3f c = c_cam.cast<float>();
   const Eigen::Vector3f c_world = anchor.p_world.cast<float>();
   const float r2 = static_cast<float>(anchor.radius_m * anchor.radius_m);
-  const float c_norm2_minus_r2 = c.squaredNorm() - r2;
+  // Rays are culled against a slightly inflated sphere, with the discriminant taken from the ray's
+  // perpendicular distance (b^2 - (|c|^2 - r^2) cancels catastrophically once |c| >> r). The on/off
+  // decision below is the exact per-hit test, so culling must never drop a ray whose hit passes it:
+  // otherwise DECAL loses boundary pixels that the full-frame baseline keeps.
+  const float r_cull = static_cast<float>(anchor.radius_m * (1.0 + 1e-3));
+  const float r_cull2 = r_cull * r_cull;
 
   const size_t max_rays = static_cast<size_t>(roi.area());
-  if (rays_.size() < max_rays) {
-    rays_.resize(max_rays);
-    ray_pixel_.resize(max_rays);
-    ray_t_enter_.resize(max_rays);
-    ray_t_exit_.resize(max_rays);
-  }
-  // Only pixels whose ray meets the anchor sphere can be on; the rest are never traced.
-  size_t n = 0;
-  for (int v = roi.y; v < roi.y + roi.height; ++v) {
-    for (int u = roi.x; u < roi.x + roi.width; ++u) {
-      const Eigen::Vector3f d = direction(camera, u, v);
-      const float b = d.dot(c);
-      const float disc = b * b - c_norm2_minus_r2;
-      if (disc < 0) continue;
-      const float s = std::sqrt(disc);
-      const float t_exit = b + s;
-      if (t_exit <= 0) continue;
-      init_ray(&rays_[n], o_world, R_world_cam * d, 0.0f, t_exit * (1.0f + 1e-5f));
-      ray_pixel_[n] = (v - roi.y) * roi.width + (u - roi.x);
-      ray_t_enter_[n] = b - s;
-      ray_t_exit_[n] = t_exit;
-      ++n;
-    }
-  }
-  scene.cast_stream(rays_.data(), n);
+  if (rays_.size() < max_rays) rays_.resize(max_rays);
 
+  // Only pixels whose ray meets the anchor sphere can be on; the rest are never traced. Each 4x4
+  // pixel tile is one 16-wide Embree packet: neighbours in both directions traverse the BVH together.
+  static_assert(kTile * kTile == 16, "one tile per RTCRayHit16 packet");
+  alignas(64) RTCRayHit16 packet;
+  alignas(64) int valid[16];
+  int lane_pixel[16];
+  float lane_t_enter[16], lane_t_exit[16];
   BoxAccumulator box;
   size_t n_second = 0;  // rays whose first hit is in front of the sphere: is a decal hidden behind?
-  for (size_t i = 0; i < n; ++i) {
-    RTCRayHit& rh = rays_[i];
-    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
-    const Eigen::Vector3f dir(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
-    const Eigen::Vector3f p = o_world + rh.ray.tfar * dir;
-    const int local = ray_pixel_[i];
-    if ((p - c_world).squaredNorm() <= r2) {
-      out->storage[static_cast<size_t>(local)] = 255;
-      box.add(roi.x + local % roi.width, roi.y + local / roi.width);
-    } else if (rh.ray.tfar < ray_t_enter_[i]) {
-      // Something in front of the sphere: re-trace the ray's stretch inside the sphere to learn
-      // whether a decal pixel is hidden there. Slot n_second <= i is already consumed.
-      init_ray(&rays_[n_second], o_world, dir, std::max(0.0f, ray_t_enter_[i]), ray_t_exit_[i] * (1.0f + 1e-5f));
-      ++n_second;
+  const int u_end = roi.x + roi.width, v_end = roi.y + roi.height;
+  for (int ty = roi.y; ty < v_end; ty += kTile) {
+    for (int tx = roi.x; tx < u_end; tx += kTile) {
+      int lanes = 0;
+      for (int v = ty; v < std::min(ty + kTile, v_end); ++v) {
+        for (int u = tx; u < std::min(tx + kTile, u_end); ++u) {
+          const Eigen::Vector3f d = direction(camera, u, v);
+          const float b = d.dot(c);
+          const float disc = r_cull2 - (c - b * d).squaredNorm();
+          if (disc < 0) continue;
+          const float s = std::sqrt(disc);
+          const float t_exit = b + s;
+          if (t_exit <= 0) continue;
+          set_lane(&packet, lanes, o_world, R_world_cam * d, 0.0f, t_exit * (1.0f + 1e-5f));
+          valid[lanes] = -1;
+          lane_pixel[lanes] = (v - roi.y) * roi.width + (u - roi.x);
+          lane_t_enter[lanes] = b - s;
+          lane_t_exit[lanes] = t_exit;
+          ++lanes;
+        }
+      }
+      if (lanes == 0) continue;
+      std::fill(valid + lanes, valid + 16, 0);
+      scene.cast_packet16(valid, &packet);
+      for (int l = 0; l < lanes; ++l) {
+        if (packet.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
+        const Eigen::Vector3f dir(packet.ray.dir_x[l], packet.ray.dir_y[l], packet.ray.dir_z[l]);
+        const float t = packet.ray.tfar[l];
+        const Eigen::Vector3f p = o_world + t * dir;
+        const int local = lane_pixel[l];
+        if ((p - c_world).squaredNorm() <= r2) {
+          out->storage[static_cast<size_t>(local)] = 255;
+          box.add(roi.x + local % roi.width, roi.y + local / roi.width);
+        } else if (t < lane_t_enter[l]) {
+          // Something in front of the sphere: re-trace the ray's stretch inside the sphere to learn
+          // whether a decal pixel is hidden there (rare; batched as one stream below).
+          init_ray(&rays_[n_second++], o_world, dir, std::max(0.0f, lane_t_enter[l]), lane_t_exit[l] * (1.0f + 1e-5f));
+        }
+      }
     }
   }
   box.write(out);
@@ -260,12 +293,7 @@ void MaskRenderer::depth_pass(const RayScene& scene, const Camera& camera) {
   directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
   const int W = camera.intrinsics.width, H = camera.intrinsics.height;
   const size_t n = static_cast<size_t>(W) * H;
-  if (rays_.size() < n) {
-    rays_.resize(n);
-    ray_pixel_.resize(n);
-    ray_t_enter_.resize(n);
-    ray_t_exit_.resize(n);
-  }
+  if (rays_.size() < n) rays_.resize(n);
   depth_points_.resize(n);
   depth_hit_.resize(n);
   const Eigen::Matrix3f R = camera.T_world_cam.linear().cast<float>();

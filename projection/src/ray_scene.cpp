@@ -137,4 +137,11 @@ void RayScene::cast_stream(RTCRayHit* rays, size_t count) const {
   rtcIntersect1M(top_, &context, rays, static_cast<unsigned>(count), sizeof(RTCRayHit));
 }
 
+void RayScene::cast_packet16(const int* valid, RTCRayHit16* packet) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  rtcIntersect16(valid, top_, &context, packet);
+}
+
 }  // namespace spacevla::projection

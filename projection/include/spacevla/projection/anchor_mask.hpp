@@ -68,10 +68,7 @@ class MaskRenderer {
 
   RayTable table_;
   const std::vector<Eigen::Vector3f>* directions_ = nullptr;  // set per call for distorted cameras
-  std::vector<RTCRayHit> rays_;
-  std::vector<int> ray_pixel_;      // roi-local pixel index of each ray
-  std::vector<float> ray_t_enter_;  // where each ray enters and leaves the anchor sphere
-  std::vector<float> ray_t_exit_;
+  std::vector<RTCRayHit> rays_;     // DECAL's second (occlusion) pass and the depth pass
   std::vector<Eigen::Vector3f> depth_points_;  // depth_pass: first-hit world point per pixel
   std::vector<uint8_t> depth_hit_;
 };

@@ -50,6 +50,8 @@ class RayScene {
               double t_far = std::numeric_limits<double>::infinity()) const;
   // Traces `count` prepared rays as one coherent stream (Embree packetises them internally).
   void cast_stream(RTCRayHit* rays, size_t count) const;
+  // Traces one 16-wide packet; lanes with valid[i] == 0 are ignored. `packet` must be 64-byte aligned.
+  void cast_packet16(const int* valid, RTCRayHit16* packet) const;
   // Completes a stream hit (normal, object-frame point) the same way cast() does.
   RayHit describe(const RTCRayHit& ray) const;
 
