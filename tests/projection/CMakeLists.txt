@@ -6,7 +6,8 @@ add_executable(projection_tests
   mesh_test.cpp
   ray_scene_test.cpp
   anchor_mask_test.cpp
-  overlay_test.cpp)
+  overlay_test.cpp
+  asset_catalog_test.cpp)
 target_link_libraries(projection_tests PRIVATE
   spacevla_projection GTest::gtest_main opencv_calib3d opencv_imgcodecs opencv_imgproc assimp::assimp
   nlohmann_json::nlohmann_json)
