@@ -42,24 +42,6 @@ void init_ray(RTCRayHit* rh, const Eigen::Vector3f& org, const Eigen::Vector3f& 
   rh->hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
 }
 
-// Lane `l` of a 16-wide packet: the same fields init_ray sets for a single ray.
-void set_lane(RTCRayHit16* p, int l, const Eigen::Vector3f& org, const Eigen::Vector3f& dir, float t_near, float t_far) {
-  p->ray.org_x[l] = org.x();
-  p->ray.org_y[l] = org.y();
-  p->ray.org_z[l] = org.z();
-  p->ray.dir_x[l] = dir.x();
-  p->ray.dir_y[l] = dir.y();
-  p->ray.dir_z[l] = dir.z();
-  p->ray.tnear[l] = t_near;
-  p->ray.tfar[l] = t_far;
-  p->ray.time[l] = 0;
-  p->ray.mask[l] = 0xFFFFFFFFu;
-  p->ray.id[l] = 0;
-  p->ray.flags[l] = 0;
-  p->hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
-  p->hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
-}
-
 // Grows the tight box and count for an on pixel at image coordinates (u, v).
 struct BoxAccumulator {
   int u0 = std::numeric_limits<int>::max(), v0 = std::numeric_limits<int>::max(), u1 = -1, v1 = -1, count = 0;
@@ -140,16 +122,19 @@ cv::Rect projected_sphere_roi(const Camera& camera, const Vector3d& c_cam, doubl
   return cv::Rect(cv::Point(iu0, iv0), cv::Point(iu1 + 1, iv1 + 1)) & image;
 }
 
-Eigen::Vector3f MaskRenderer::direction(const Camera& camera, int u, int v) const {
-  if (directions_ != nullptr) return (*directions_)[static_cast<size_t>(v) * camera.intrinsics.width + u];
+void MaskRenderer::prepare(const Camera& camera) {
+  directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
   const Intrinsics& K = camera.intrinsics;
-  return Eigen::Vector3f(static_cast<float>((u - K.cx) / K.fx), static_cast<float>((v - K.cy) / K.fy), 1.0f)
-      .normalized();
+  width_ = K.width;
+  cx_ = static_cast<float>(K.cx);
+  cy_ = static_cast<float>(K.cy);
+  inv_fx_ = static_cast<float>(1.0 / K.fx);
+  inv_fy_ = static_cast<float>(1.0 / K.fy);
 }
 
 void MaskRenderer::render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
                           AnchorMask* out) {
-  directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
+  prepare(camera);
   const Vector3d c_cam = camera.T_world_cam.inverse() * anchor.p_world;
   out->centre_in_front = c_cam.z() > 0;
   if (out->centre_in_front) camera.project_cam(c_cam, &out->centre_px);
@@ -166,6 +151,35 @@ void MaskRenderer::render(const RayScene& scene, const Camera& camera, const Mas
   }
   decal(scene, camera, c_cam, anchor, out);
   out->occluded = out->centre_in_front && centre_occluded(scene, camera, anchor);
+}
+
+void MaskRenderer::row_intervals(const Camera& camera, const Vector3d& c_cam, double radius_m, const cv::Rect& roi) {
+  row_u_begin_.assign(static_cast<size_t>(roi.height), roi.x);
+  row_u_end_.assign(static_cast<size_t>(roi.height), roi.x + roi.width);
+  if (directions_ != nullptr) return;  // distorted: rows are curves; test every pixel of the box
+  // Pinhole: the ray through (x, y, 1) meets the sphere iff (c.D)^2 >= (|c|^2 - r^2) |D|^2, a
+  // quadratic in x for each row. Its root interval, widened by a pixel, bounds the columns to test;
+  // the per-pixel test still decides.
+  const Intrinsics& K = camera.intrinsics;
+  const double k = c_cam.squaredNorm() - radius_m * radius_m;
+  if (k <= 0) return;  // camera inside the sphere
+  for (int row = 0; row < roi.height; ++row) {
+    const double y = (roi.y + row - K.cy) / K.fy;
+    const double alpha = c_cam.x(), beta = c_cam.y() * y + c_cam.z(), gamma = y * y + 1.0;
+    const double A = alpha * alpha - k, B = 2.0 * alpha * beta, C = beta * beta - k * gamma;
+    if (A >= 0) continue;  // not a bounded interval: keep the whole row
+    const double disc = B * B - 4.0 * A * C;
+    if (disc < 0) {
+      row_u_end_[static_cast<size_t>(row)] = roi.x;  // no column of this row meets the sphere
+      continue;
+    }
+    const double s = std::sqrt(disc);
+    const double x0 = (-B + s) / (2.0 * A), x1 = (-B - s) / (2.0 * A);  // A < 0: x0 <= x1
+    const double u0 = K.cx + K.fx * std::min(x0, x1) - 1.0, u1 = K.cx + K.fx * std::max(x0, x1) + 1.0;
+    row_u_begin_[static_cast<size_t>(row)] = std::max(roi.x, static_cast<int>(std::floor(std::max(u0, -1.0))));
+    row_u_end_[static_cast<size_t>(row)] =
+        std::min(roi.x + roi.width, static_cast<int>(std::ceil(std::min(u1, K.width + 1.0))) + 1);
+  }
 }
 
 void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam,
@@ -188,53 +202,91 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
 
   const size_t max_rays = static_cast<size_t>(roi.area());
   if (rays_.size() < max_rays) rays_.resize(max_rays);
+  row_intervals(camera, c_cam, static_cast<double>(r_cull), roi);
 
   // Only pixels whose ray meets the anchor sphere can be on; the rest are never traced. Each 4x4
-  // pixel tile is one 16-wide Embree packet: neighbours in both directions traverse the BVH together.
+  // pixel tile is one 16-wide Embree packet (lane l = pixel (l % 4, l / 4) of the tile), so that
+  // neighbours in both directions traverse the BVH together. The lanes are set up branch-free in the
+  // packet's own structure-of-arrays layout, which the compiler vectorises.
   static_assert(kTile * kTile == 16, "one tile per RTCRayHit16 packet");
   alignas(64) RTCRayHit16 packet;
   alignas(64) int valid[16];
-  int lane_pixel[16];
-  float lane_t_enter[16], lane_t_exit[16];
+  alignas(64) float dx[16], dy[16], dz[16], t_enter[16], t_exit[16];
+  for (int l = 0; l < 16; ++l) {  // constant over the call
+    packet.ray.org_x[l] = o_world.x();
+    packet.ray.org_y[l] = o_world.y();
+    packet.ray.org_z[l] = o_world.z();
+    packet.ray.tnear[l] = 0.0f;
+    packet.ray.time[l] = 0.0f;
+    packet.ray.mask[l] = 0xFFFFFFFFu;
+    packet.ray.id[l] = static_cast<unsigned>(l);
+    packet.ray.flags[l] = 0;
+  }
+  const Eigen::Matrix3f& R = R_world_cam;
   BoxAccumulator box;
   size_t n_second = 0;  // rays whose first hit is in front of the sphere: is a decal hidden behind?
   const int u_end = roi.x + roi.width, v_end = roi.y + roi.height;
   for (int ty = roi.y; ty < v_end; ty += kTile) {
+    // Columns [begin, end) worth testing in each of the tile's rows (empty past the ROI).
+    int row_begin[kTile], row_end[kTile];
+    for (int r = 0; r < kTile; ++r) {
+      const bool inside = ty + r < v_end;
+      row_begin[r] = inside ? row_u_begin_[static_cast<size_t>(ty + r - roi.y)] : 0;
+      row_end[r] = inside ? row_u_end_[static_cast<size_t>(ty + r - roi.y)] : 0;
+    }
     for (int tx = roi.x; tx < u_end; tx += kTile) {
-      int lanes = 0;
-      for (int v = ty; v < std::min(ty + kTile, v_end); ++v) {
-        for (int u = tx; u < std::min(tx + kTile, u_end); ++u) {
-          const Eigen::Vector3f d = direction(camera, u, v);
-          const float b = d.dot(c);
-          const float disc = r_cull2 - (c - b * d).squaredNorm();
-          if (disc < 0) continue;
-          const float s = std::sqrt(disc);
-          const float t_exit = b + s;
-          if (t_exit <= 0) continue;
-          set_lane(&packet, lanes, o_world, R_world_cam * d, 0.0f, t_exit * (1.0f + 1e-5f));
-          valid[lanes] = -1;
-          lane_pixel[lanes] = (v - roi.y) * roi.width + (u - roi.x);
-          lane_t_enter[lanes] = b - s;
-          lane_t_exit[lanes] = t_exit;
-          ++lanes;
+      if (directions_ != nullptr) {
+        for (int l = 0; l < 16; ++l) {
+          const int u = std::min(tx + (l & 3), u_end - 1), v = std::min(ty + (l >> 2), v_end - 1);
+          const Eigen::Vector3f& d = (*directions_)[static_cast<size_t>(v) * width_ + u];
+          dx[l] = d.x();
+          dy[l] = d.y();
+          dz[l] = d.z();
+        }
+      } else {
+        for (int l = 0; l < 16; ++l) {  // the same arithmetic as direction(u, v)
+          const float x = (static_cast<float>(tx + (l & 3)) - cx_) * inv_fx_;
+          const float y = (static_cast<float>(ty + (l >> 2)) - cy_) * inv_fy_;
+          const float inv_norm = 1.0f / std::sqrt(x * x + y * y + 1.0f);
+          dx[l] = x * inv_norm;
+          dy[l] = y * inv_norm;
+          dz[l] = inv_norm;
         }
       }
+      int lanes = 0;
+      for (int l = 0; l < 16; ++l) {
+        const float b = dx[l] * c.x() + dy[l] * c.y() + dz[l] * c.z();
+        const float qx = c.x() - b * dx[l], qy = c.y() - b * dy[l], qz = c.z() - b * dz[l];
+        const float disc = r_cull2 - (qx * qx + qy * qy + qz * qz);
+        const float s = std::sqrt(std::max(disc, 0.0f));
+        t_enter[l] = b - s;
+        t_exit[l] = b + s;
+        const int u = tx + (l & 3);
+        const bool ok = disc >= 0.0f && t_exit[l] > 0.0f && u >= row_begin[l >> 2] && u < row_end[l >> 2];
+        valid[l] = ok ? -1 : 0;
+        lanes += ok;
+        packet.ray.dir_x[l] = R(0, 0) * dx[l] + R(0, 1) * dy[l] + R(0, 2) * dz[l];
+        packet.ray.dir_y[l] = R(1, 0) * dx[l] + R(1, 1) * dy[l] + R(1, 2) * dz[l];
+        packet.ray.dir_z[l] = R(2, 0) * dx[l] + R(2, 1) * dy[l] + R(2, 2) * dz[l];
+        packet.ray.tfar[l] = t_exit[l] * (1.0f + 1e-5f);
+        packet.hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
+        packet.hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
+      }
       if (lanes == 0) continue;
-      std::fill(valid + lanes, valid + 16, 0);
       scene.cast_packet16(valid, &packet);
-      for (int l = 0; l < lanes; ++l) {
-        if (packet.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
+      for (int l = 0; l < 16; ++l) {
+        if (!valid[l] || packet.hit.geomID[l] == RTC_INVALID_GEOMETRY_ID) continue;
         const Eigen::Vector3f dir(packet.ray.dir_x[l], packet.ray.dir_y[l], packet.ray.dir_z[l]);
         const float t = packet.ray.tfar[l];
         const Eigen::Vector3f p = o_world + t * dir;
-        const int local = lane_pixel[l];
+        const int u = tx + (l & 3), v = ty + (l >> 2);
         if ((p - c_world).squaredNorm() <= r2) {
-          out->storage[static_cast<size_t>(local)] = 255;
-          box.add(roi.x + local % roi.width, roi.y + local / roi.width);
-        } else if (t < lane_t_enter[l]) {
+          out->storage[static_cast<size_t>((v - roi.y) * roi.width + (u - roi.x))] = 255;
+          box.add(u, v);
+        } else if (t < t_enter[l]) {
           // Something in front of the sphere: re-trace the ray's stretch inside the sphere to learn
           // whether a decal pixel is hidden there (rare; batched as one stream below).
-          init_ray(&rays_[n_second++], o_world, dir, std::max(0.0f, lane_t_enter[l]), lane_t_exit[l] * (1.0f + 1e-5f));
+          init_ray(&rays_[n_second++], o_world, dir, std::max(0.0f, t_enter[l]), t_exit[l] * (1.0f + 1e-5f));
         }
       }
     }
@@ -290,7 +342,7 @@ void MaskRenderer::disk(const Camera& camera, const Vector3d& c_cam, const MaskA
 }
 
 void MaskRenderer::depth_pass(const RayScene& scene, const Camera& camera) {
-  directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
+  prepare(camera);
   const int W = camera.intrinsics.width, H = camera.intrinsics.height;
   const size_t n = static_cast<size_t>(W) * H;
   if (rays_.size() < n) rays_.resize(n);
@@ -300,7 +352,7 @@ void MaskRenderer::depth_pass(const RayScene& scene, const Camera& camera) {
   const Eigen::Vector3f o = camera.T_world_cam.translation().cast<float>();
   for (int v = 0; v < H; ++v) {
     for (int u = 0; u < W; ++u) {
-      init_ray(&rays_[static_cast<size_t>(v) * W + u], o, R * direction(camera, u, v), 0.0f,
+      init_ray(&rays_[static_cast<size_t>(v) * W + u], o, R * direction(u, v), 0.0f,
                std::numeric_limits<float>::infinity());
     }
   }

@@ -10,6 +10,7 @@
 
 #include <embree3/rtcore.h>
 
+#include <cmath>
 #include <map>
 #include <opencv2/core.hpp>
 #include <string>
@@ -63,11 +64,25 @@ class MaskRenderer {
  private:
   void decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor,
              AnchorMask* out);
+  void row_intervals(const Camera& camera, const Vector3d& c_cam, double radius_m, const cv::Rect& roi);
   void disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, AnchorMask* out);
-  Eigen::Vector3f direction(const Camera& camera, int u, int v) const;
+  // Per-call camera set-up for direction(): the ray table for distorted cameras, pinhole constants
+  // otherwise.
+  void prepare(const Camera& camera);
+  // Unit ray direction through pixel (u, v), camera frame. Division-free on the pinhole path: it runs
+  // once per traced pixel.
+  Eigen::Vector3f direction(int u, int v) const {
+    if (directions_ != nullptr) return (*directions_)[static_cast<size_t>(v) * width_ + u];
+    const float x = (static_cast<float>(u) - cx_) * inv_fx_, y = (static_cast<float>(v) - cy_) * inv_fy_;
+    const float inv_norm = 1.0f / std::sqrt(x * x + y * y + 1.0f);
+    return {x * inv_norm, y * inv_norm, inv_norm};
+  }
 
   RayTable table_;
   const std::vector<Eigen::Vector3f>* directions_ = nullptr;  // set per call for distorted cameras
+  int width_ = 0;
+  float cx_ = 0, cy_ = 0, inv_fx_ = 1, inv_fy_ = 1;
+  std::vector<int> row_u_begin_, row_u_end_;  // DECAL: per ROI row, the columns whose rays can meet the sphere
   std::vector<RTCRayHit> rays_;     // DECAL's second (occlusion) pass and the depth pass
   std::vector<Eigen::Vector3f> depth_points_;  // depth_pass: first-hit world point per pixel
   std::vector<uint8_t> depth_hit_;
