@@ -103,7 +103,6 @@ int run_demo(const DemoOptions& options) {
     std::cout << "anchor server listening on " << address << " (db " << engine_options.db_path << ")\n";
   }
   AnchorClient client(address, options.token);
-  auto& stub = client.stub();
   using Stub = v1::AnchorService::Stub;
 
   // 2. The scene, registered by asset name.

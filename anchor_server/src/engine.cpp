@@ -64,6 +64,7 @@ v1::TaskStage stage_or_default(v1::TaskStage s) { return s == v1::TASK_STAGE_UNS
 // Per-scene state. Everything in it is guarded by `mutex`.
 struct AnchorEngine::SceneState {
   std::mutex mutex;
+  bool deleted = false;                // set by DeleteScene; holders of a stale pointer must stop
   std::string scene_id;
   v1::TaskStage stage = v1::PRE_GRASP;
   std::vector<StoredObject> objects;   // index = RayScene object index; T_world_object is the stored pose
@@ -186,21 +187,27 @@ AnchorEngine::AnchorEngine(EngineOptions options) : options_(std::move(options))
 
 AnchorEngine::~AnchorEngine() { Shutdown(); }
 
-std::shared_ptr<AnchorEngine::SceneState> AnchorEngine::find_scene(const std::string& scene_id) const {
-  std::shared_lock<std::shared_mutex> lock(scenes_mutex_);
-  auto it = scenes_.find(scene_id);
-  return it == scenes_.end() ? nullptr : it->second;
+AnchorEngine::LockedScene AnchorEngine::lock_scene(const std::string& scene_id) const {
+  std::shared_ptr<SceneState> state;
+  {
+    std::shared_lock<std::shared_mutex> lock(scenes_mutex_);
+    auto it = scenes_.find(scene_id);
+    if (it == scenes_.end()) return {};
+    state = it->second;
+  }
+  std::unique_lock<std::mutex> lock(state->mutex);
+  if (state->deleted) return {};  // DeleteScene won the race for the scene's mutex
+  return LockedScene{std::move(state), std::move(lock)};
 }
 
-std::shared_ptr<AnchorEngine::SceneState> AnchorEngine::scene_of_anchor(const std::string& anchor_id,
-                                                                        std::string* scene_id) const {
+AnchorEngine::LockedScene AnchorEngine::lock_scene_of_anchor(const std::string& anchor_id, std::string* scene_id) const {
   {
     std::lock_guard<std::mutex> lock(anchor_index_mutex_);
     auto it = scene_by_anchor_.find(anchor_id);
-    if (it == scene_by_anchor_.end()) return nullptr;
+    if (it == scene_by_anchor_.end()) return {};
     *scene_id = it->second;
   }
-  return find_scene(*scene_id);
+  return lock_scene(*scene_id);
 }
 
 Status AnchorEngine::load_object(const v1::SceneObject& object, const std::string& field, StoredObject* stored,
@@ -293,9 +300,8 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
 }
 
 Status AnchorEngine::GetScene(const v1::GetSceneRequest& req, v1::Scene* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   state->to_proto(out);
   return Status::OK;
 }
@@ -308,26 +314,26 @@ Status AnchorEngine::ListScenes(const v1::ListScenesRequest&, v1::ListScenesResp
   }
   for (const auto& s : states) {
     std::lock_guard<std::mutex> lock(s->mutex);
-    s->to_proto(out->add_scenes());
+    if (!s->deleted) s->to_proto(out->add_scenes());
   }
   return Status::OK;
 }
 
 Status AnchorEngine::DeleteScene(const v1::DeleteSceneRequest& req, v1::DeleteSceneResponse*) {
-  std::shared_ptr<SceneState> state;
-  {
-    std::unique_lock<std::shared_mutex> lock(scenes_mutex_);
-    auto it = scenes_.find(req.scene_id());
-    if (it == scenes_.end()) return not_found("scene_id: no scene '" + req.scene_id() + "'");
-    try {
-      store_.delete_scene(req.scene_id());
-    } catch (const StoreError& e) {
-      return Status(StatusCode::INTERNAL, e.what());
-    }
-    state = it->second;
-    scenes_.erase(it);
-  }
+  std::unique_lock<std::shared_mutex> scenes_lock(scenes_mutex_);
+  auto it = scenes_.find(req.scene_id());
+  if (it == scenes_.end()) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  const std::shared_ptr<SceneState> state = it->second;
+  // Wait for calls already inside the scene; later ones see `deleted` and answer NOT_FOUND.
   std::lock_guard<std::mutex> lock(state->mutex);
+  try {
+    store_.delete_scene(req.scene_id());  // its objects and anchors cascade
+  } catch (const StoreError& e) {
+    return Status(StatusCode::INTERNAL, e.what());
+  }
+  state->deleted = true;
+  scenes_.erase(it);
+  scenes_lock.unlock();
   for (const StoredAnchor& a : state->anchors) {
     {
       std::lock_guard<std::mutex> index_lock(anchor_index_mutex_);
@@ -343,9 +349,8 @@ Status AnchorEngine::DeleteScene(const v1::DeleteSceneRequest& req, v1::DeleteSc
 }
 
 Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   if (state->objects.size() >= options_.max_objects_per_scene) {
     return Status(StatusCode::RESOURCE_EXHAUSTED, "object: scene '" + req.scene_id() + "' already holds the maximum of " +
                                                       std::to_string(options_.max_objects_per_scene) + " objects");
@@ -372,9 +377,8 @@ Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) 
 }
 
 Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Scene* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   std::vector<StoredObject> changed;
   for (int k = 0; k < req.object_poses_size(); ++k) {
     const std::string field = "object_poses[" + std::to_string(k) + "]";
@@ -398,11 +402,10 @@ Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Sc
 }
 
 Status AnchorEngine::SetStage(const v1::SetStageRequest& req, v1::Scene* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
   if (!v1::TaskStage_IsValid(req.stage())) return invalid("stage: " + std::to_string(req.stage()) + " is not a TaskStage");
   const v1::TaskStage stage = stage_or_default(req.stage());
-  std::lock_guard<std::mutex> lock(state->mutex);
   try {
     store_.set_stage(req.scene_id(), stage);
   } catch (const StoreError& e) {
@@ -423,7 +426,7 @@ Status AnchorEngine::SetStage(const v1::SetStageRequest& req, v1::Scene* out) {
 // ---------------------------------------------------------------------------------------------------
 
 Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
   if (req.kind() != v1::GRASP && req.kind() != v1::PLACE) {
     return invalid("kind: " + v1::AnchorKind_Name(req.kind()) + " is not GRASP or PLACE");
@@ -436,7 +439,6 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
   }
   if (req.author().size() > kMaxAuthorLength) return invalid("author: longer than 256 characters");
 
-  std::lock_guard<std::mutex> lock(state->mutex);
   if (state->anchors.size() >= options_.max_anchors_per_scene) {
     return Status(StatusCode::RESOURCE_EXHAUSTED, "scene '" + req.scene_id() + "' already holds the maximum of " +
                                                       std::to_string(options_.max_anchors_per_scene) + " anchors");
@@ -531,9 +533,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
 
 Status AnchorEngine::GetAnchor(const v1::GetAnchorRequest& req, v1::Anchor* out) {
   std::string scene_id;
-  auto state = scene_of_anchor(req.anchor_id(), &scene_id);
+  LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
   if (!state) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   const StoredAnchor* a = state->find_anchor(req.anchor_id());
   if (a == nullptr) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
   state->to_proto(*a, out);
@@ -541,10 +542,9 @@ Status AnchorEngine::GetAnchor(const v1::GetAnchorRequest& req, v1::Anchor* out)
 }
 
 Status AnchorEngine::ListAnchors(const v1::ListAnchorsRequest& req, v1::ListAnchorsResponse* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
   if (!v1::AnchorKind_IsValid(req.kind())) return invalid("kind: " + std::to_string(req.kind()) + " is not an AnchorKind");
-  std::lock_guard<std::mutex> lock(state->mutex);
   for (const StoredAnchor& a : state->anchors) {
     if (req.kind() != v1::ANCHOR_KIND_UNSPECIFIED && a.kind != req.kind()) continue;
     if (req.drawn_only() && !state->drawn(a)) continue;
@@ -555,9 +555,8 @@ Status AnchorEngine::ListAnchors(const v1::ListAnchorsRequest& req, v1::ListAnch
 
 Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor* out) {
   std::string scene_id;
-  auto state = scene_of_anchor(req.anchor_id(), &scene_id);
+  LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
   if (!state) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   StoredAnchor* current = state->find_anchor(req.anchor_id());
   if (current == nullptr) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
   StoredAnchor a = *current;
@@ -607,9 +606,8 @@ Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor
 
 Status AnchorEngine::DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::DeleteAnchorResponse*) {
   std::string scene_id;
-  auto state = scene_of_anchor(req.anchor_id(), &scene_id);
+  LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
   if (!state) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   if (state->find_anchor(req.anchor_id()) == nullptr) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
   try {
     store_.delete_anchor(req.anchor_id());
@@ -635,7 +633,7 @@ Status AnchorEngine::DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::Delete
 // ---------------------------------------------------------------------------------------------------
 
 Status AnchorEngine::Raycast(const v1::RaycastRequest& req, v1::RaycastResponse* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
   pj::Vector3d origin, dir;
   if (std::string err = wire::from_proto(req.origin_world(), "origin_world", false, &origin); !err.empty()) return invalid(err);
@@ -644,7 +642,6 @@ Status AnchorEngine::Raycast(const v1::RaycastRequest& req, v1::RaycastResponse*
     return invalid("max_distance_m: " + std::to_string(req.max_distance_m()) + " must be finite and >= 0");
   }
   const double t_far = req.max_distance_m() == 0.0 ? std::numeric_limits<double>::infinity() : req.max_distance_m();
-  std::lock_guard<std::mutex> lock(state->mutex);
   if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
   const pj::RayHit hit = state->rays.cast(origin, dir.normalized(), 0.0, t_far);
   out->set_hit(hit.hit);
@@ -693,7 +690,7 @@ Status decode_frame(const v1::Image& image, int width, int height, cv::Mat3b* fr
 }  // namespace
 
 Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out) {
-  auto state = find_scene(req.scene_id());
+  LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
   pj::Camera camera;
   if (std::string err = wire::from_proto(req.camera(), "camera", &camera); !err.empty()) return invalid(err);
@@ -712,12 +709,13 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   const bool want_frame = req.has_rgb();
   const v1::Image::Encoding frame_encoding =
       req.overlay_encoding() == v1::Image::ENCODING_UNSPECIFIED ? req.rgb().encoding() : req.overlay_encoding();
-  if (want_frame && frame_encoding != v1::Image::RAW_RGB8 && frame_encoding != v1::Image::PNG) {
+  // An unset overlay_encoding follows rgb.encoding, which decode_frame checks (and names) itself.
+  if (want_frame && req.overlay_encoding() != v1::Image::ENCODING_UNSPECIFIED &&
+      frame_encoding != v1::Image::RAW_RGB8 && frame_encoding != v1::Image::PNG) {
     return invalid("overlay_encoding: " + v1::Image::Encoding_Name(frame_encoding) + " is not RAW_RGB8 or PNG");
   }
   const int W = camera.intrinsics.width, H = camera.intrinsics.height;
 
-  std::lock_guard<std::mutex> lock(state->mutex);
   if (want_frame) {
     if (Status s = decode_frame(req.rgb(), W, H, &state->frame); !s.ok()) return s;
   }
@@ -804,9 +802,8 @@ void AnchorEngine::publish(const std::string& scene_id, v1::AnchorEvent event) {
 }
 
 Status AnchorEngine::Snapshot(const std::string& scene_id, std::vector<v1::AnchorEvent>* events, uint64_t* revision) {
-  auto state = find_scene(scene_id);
+  LockedScene state = lock_scene(scene_id);
   if (!state) return not_found("scene_id: no scene '" + scene_id + "'");
-  std::lock_guard<std::mutex> lock(state->mutex);
   {
     // Every publish for this scene happens under its mutex, so this revision is exact.
     std::lock_guard<std::mutex> events_lock(events_mutex_);
@@ -834,6 +831,11 @@ bool AnchorEngine::WaitEvents(const std::string& scene_id, uint64_t* revision, s
   }
   *revision = revision_;
   return true;
+}
+
+bool AnchorEngine::HasScene(const std::string& scene_id) const {
+  std::shared_lock<std::shared_mutex> lock(scenes_mutex_);
+  return scenes_.count(scene_id) > 0;
 }
 
 void AnchorEngine::Shutdown() {

@@ -62,6 +62,10 @@ Status AnchorServiceImpl::WatchAnchors(ServerContext* context, const v1::WatchAn
   bool need_snapshot = true;
   // Polls in short waits so that a cancelled client or a shutdown ends the stream promptly.
   while (!context->IsCancelled() && !engine_.shutting_down()) {
+    // Checked after the previous batch went out, so the scene's DELETED events reach the client first.
+    if (!need_snapshot && !engine_.HasScene(req->scene_id())) {
+      return Status(StatusCode::NOT_FOUND, "scene_id: scene '" + req->scene_id() + "' was deleted");
+    }
     events.clear();
     if (need_snapshot) {
       if (Status s = engine_.Snapshot(req->scene_id(), &events, &revision); !s.ok()) return s;

@@ -69,6 +69,7 @@ class AnchorEngine {
   grpc::Status Snapshot(const std::string& scene_id, std::vector<v1::AnchorEvent>* events, uint64_t* revision);
   bool WaitEvents(const std::string& scene_id, uint64_t* revision, std::chrono::milliseconds timeout,
                   std::vector<v1::AnchorEvent>* events);
+  bool HasScene(const std::string& scene_id) const;
   // Wakes every waiter; WaitEvents returns at once from then on.
   void Shutdown();
   bool shutting_down() const;
@@ -77,8 +78,16 @@ class AnchorEngine {
 
  private:
   struct SceneState;
-  std::shared_ptr<SceneState> find_scene(const std::string& scene_id) const;
-  std::shared_ptr<SceneState> scene_of_anchor(const std::string& anchor_id, std::string* scene_id) const;
+  // A scene held locked for the length of one call; empty when the scene does not exist (or was
+  // deleted while the caller waited for it).
+  struct LockedScene {
+    std::shared_ptr<SceneState> state;
+    std::unique_lock<std::mutex> lock;
+    explicit operator bool() const { return state != nullptr; }
+    SceneState* operator->() const { return state.get(); }
+  };
+  LockedScene lock_scene(const std::string& scene_id) const;
+  LockedScene lock_scene_of_anchor(const std::string& anchor_id, std::string* scene_id) const;
   grpc::Status load_object(const v1::SceneObject& object, const std::string& field, StoredObject* stored,
                            std::shared_ptr<const projection::TriMesh>* mesh, std::string* upload);
   void publish(const std::string& scene_id, v1::AnchorEvent event);
