@@ -702,9 +702,13 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (!(std::isfinite(alpha) && alpha > 0.0 && alpha <= 1.0)) {
     return invalid("overlay.alpha: " + std::to_string(req.overlay().alpha()) + " must be in (0, 1]");
   }
-  for (const auto& [has, value, name] : {std::tuple{req.overlay().has_grasp_rgb(), req.overlay().grasp_rgb(), "grasp_rgb"},
-                                         std::tuple{req.overlay().has_place_rgb(), req.overlay().place_rgb(), "place_rgb"}}) {
-    if (has && value > 0xFFFFFFu) return invalid(std::string("overlay.") + name + ": " + std::to_string(value) + " is not 0xRRGGBB");
+  pj::OverlayStyle style;
+  for (const auto& [has, hex, name, rgb] :
+       {std::tuple{req.overlay().has_grasp_rgb(), req.overlay().grasp_rgb(), "grasp_rgb", &style.grasp_rgb},
+        std::tuple{req.overlay().has_place_rgb(), req.overlay().place_rgb(), "place_rgb", &style.place_rgb}}) {
+    if (!has) continue;
+    if (hex > 0xFFFFFFu) return invalid(std::string("overlay.") + name + ": " + std::to_string(hex) + " is not 0xRRGGBB");
+    *rgb = cv::Vec3b(static_cast<uint8_t>(hex >> 16), static_cast<uint8_t>(hex >> 8), static_cast<uint8_t>(hex));
   }
   const bool want_frame = req.has_rgb();
   const v1::Image::Encoding frame_encoding =
@@ -722,12 +726,6 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
   if (req.recapture_fixed()) state->fixed.clear();
 
-  pj::OverlayStyle style;
-  auto rgb_of = [](uint32_t hex) {
-    return cv::Vec3b(static_cast<uint8_t>(hex >> 16), static_cast<uint8_t>(hex >> 8), static_cast<uint8_t>(hex));
-  };
-  if (req.overlay().has_grasp_rgb()) style.grasp_rgb = rgb_of(req.overlay().grasp_rgb());
-  if (req.overlay().has_place_rgb()) style.place_rgb = rgb_of(req.overlay().place_rgb());
   const std::string size_key = "@" + std::to_string(W) + "x" + std::to_string(H);
   for (const StoredAnchor& stored : state->anchors) {
     if (!state->drawn(stored)) continue;

@@ -222,7 +222,6 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
     packet.ray.id[l] = static_cast<unsigned>(l);
     packet.ray.flags[l] = 0;
   }
-  const Eigen::Matrix3f& R = R_world_cam;
   BoxAccumulator box;
   size_t n_second = 0;  // rays whose first hit is in front of the sphere: is a decal hidden behind?
   const int u_end = roi.x + roi.width, v_end = roi.y + roi.height;
@@ -265,9 +264,9 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
         const bool ok = disc >= 0.0f && t_exit[l] > 0.0f && u >= row_begin[l >> 2] && u < row_end[l >> 2];
         valid[l] = ok ? -1 : 0;
         lanes += ok;
-        packet.ray.dir_x[l] = R(0, 0) * dx[l] + R(0, 1) * dy[l] + R(0, 2) * dz[l];
-        packet.ray.dir_y[l] = R(1, 0) * dx[l] + R(1, 1) * dy[l] + R(1, 2) * dz[l];
-        packet.ray.dir_z[l] = R(2, 0) * dx[l] + R(2, 1) * dy[l] + R(2, 2) * dz[l];
+        packet.ray.dir_x[l] = R_world_cam(0, 0) * dx[l] + R_world_cam(0, 1) * dy[l] + R_world_cam(0, 2) * dz[l];
+        packet.ray.dir_y[l] = R_world_cam(1, 0) * dx[l] + R_world_cam(1, 1) * dy[l] + R_world_cam(1, 2) * dz[l];
+        packet.ray.dir_z[l] = R_world_cam(2, 0) * dx[l] + R_world_cam(2, 1) * dy[l] + R_world_cam(2, 2) * dz[l];
         packet.ray.tfar[l] = t_exit[l] * (1.0f + 1e-5f);
         packet.hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
         packet.hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
