@@ -25,6 +25,7 @@ AnchorClient::AnchorClient(const std::string& address, std::string token, std::c
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetMaxSendMessageSize(64 << 20);
+  args.SetInt("grpc.http2.max_frame_size", 1 << 20);  // see AnchorServer: images travel in few frames
   stub_ = v1::AnchorService::NewStub(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
 }
 

@@ -110,6 +110,9 @@ AnchorServer::AnchorServer(AnchorEngine& engine, const ServerConfig& config)
   builder.RegisterService(service_.get());
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
   builder.SetMaxSendMessageSize(config.max_message_bytes);
+  // Frames carry whole RGB images: 1 MiB HTTP/2 frames cut the per-frame work of a 224x224 round
+  // trip by about a tenth (bench/bench_render_masks_grpc).
+  builder.AddChannelArgument("grpc.http2.max_frame_size", 1 << 20);
   server_ = builder.BuildAndStart();
   if (!server_ || port_ == 0) throw std::runtime_error("cannot listen on '" + config.listen_address + "'");
   server_->GetHealthCheckService()->SetServingStatus("spacevla.v1.AnchorService", true);
