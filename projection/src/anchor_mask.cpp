@@ -252,22 +252,25 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
           dz[l] = inv_norm;
         }
       }
-      int lanes = 0;
-      for (int l = 0; l < 16; ++l) {
+      alignas(64) float disc[16];
+      for (int l = 0; l < 16; ++l) {  // pure float arithmetic: vectorised
         const float b = dx[l] * c.x() + dy[l] * c.y() + dz[l] * c.z();
         const float qx = c.x() - b * dx[l], qy = c.y() - b * dy[l], qz = c.z() - b * dz[l];
-        const float disc = r_cull2 - (qx * qx + qy * qy + qz * qz);
-        const float s = std::sqrt(std::max(disc, 0.0f));
+        disc[l] = r_cull2 - (qx * qx + qy * qy + qz * qz);
+        const float s = std::sqrt(std::fabs(disc[l]));  // lanes with disc < 0 are dropped below
         t_enter[l] = b - s;
         t_exit[l] = b + s;
-        const int u = tx + (l & 3);
-        const bool ok = disc >= 0.0f && t_exit[l] > 0.0f && u >= row_begin[l >> 2] && u < row_end[l >> 2];
-        valid[l] = ok ? -1 : 0;
-        lanes += ok;
         packet.ray.dir_x[l] = R_world_cam(0, 0) * dx[l] + R_world_cam(0, 1) * dy[l] + R_world_cam(0, 2) * dz[l];
         packet.ray.dir_y[l] = R_world_cam(1, 0) * dx[l] + R_world_cam(1, 1) * dy[l] + R_world_cam(1, 2) * dz[l];
         packet.ray.dir_z[l] = R_world_cam(2, 0) * dx[l] + R_world_cam(2, 1) * dy[l] + R_world_cam(2, 2) * dz[l];
         packet.ray.tfar[l] = t_exit[l] * (1.0f + 1e-5f);
+      }
+      int lanes = 0;
+      for (int l = 0; l < 16; ++l) {
+        const int u = tx + (l & 3);
+        const bool ok = (disc[l] >= 0.0f) & (t_exit[l] > 0.0f) & (u >= row_begin[l >> 2]) & (u < row_end[l >> 2]);
+        valid[l] = ok ? -1 : 0;
+        lanes += ok;
         packet.hit.geomID[l] = RTC_INVALID_GEOMETRY_ID;
         packet.hit.instID[0][l] = RTC_INVALID_GEOMETRY_ID;
       }
