@@ -155,6 +155,20 @@ TEST_F(ServerTest, SceneEmptyAndGarbageMeshesAreInvalid) {
   EXPECT_EQ(list.scenes_size(), 0);
 }
 
+TEST_F(ServerTest, OversizeMeshIsRejectedBeforeParsing) {
+  // Straight to the engine: the same check applies in-process and over gRPC.
+  v1::CreateSceneRequest req;
+  req.set_scene_id("huge");
+  v1::SceneObject* o = req.add_objects();
+  o->set_object_id("blob");
+  o->mutable_mesh()->set_format("stl");
+  o->mutable_mesh()->set_data(std::string((32u << 20) + 1, 'x'));
+  v1::Scene out;
+  const Status s = h().engine().CreateScene(req, &out);
+  EXPECT_STATUS(s, StatusCode::INVALID_ARGUMENT, "objects[0].mesh.data");
+  EXPECT_NE(s.error_message().find("over the limit"), std::string::npos) << s.error_message();
+}
+
 TEST_F(ServerTest, SceneBadPosesNameTheField) {
   v1::Scene out;
   auto req = standard_scene_request("poses");
