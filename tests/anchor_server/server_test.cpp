@@ -222,6 +222,41 @@ TEST(PersistenceTest, ScaledObjectsAndMissingAssetsOnReopen) {
   }
 }
 
+TEST(WatchEngineTest, AWatcherThatFellBehindIsToldToResnapshot) {
+  EngineOptions eo;
+  eo.db_path = ":memory:";
+  eo.assets_dir = SPACEVLA_ASSETS_DIR;
+  AnchorEngine engine(eo);
+  v1::CreateSceneRequest create;
+  create.set_scene_id("s");
+  v1::Scene scene;
+  ASSERT_TRUE(engine.CreateScene(create, &scene).ok());
+  std::vector<v1::AnchorEvent> events;
+  uint64_t revision = 0;
+  ASSERT_TRUE(engine.Snapshot("s", &events, &revision).ok());
+  EXPECT_TRUE(events.empty());
+  // More stage changes than the event log keeps, while the watcher is away.
+  for (int i = 0; i < 5000; ++i) {
+    v1::SetStageRequest stage;
+    stage.set_scene_id("s");
+    stage.set_stage(i % 2 ? v1::PRE_GRASP : v1::POST_GRASP);
+    ASSERT_TRUE(engine.SetStage(stage, &scene).ok());
+  }
+  uint64_t behind = revision;
+  EXPECT_FALSE(engine.WaitEvents("s", &behind, std::chrono::milliseconds(0), &events));
+  // A fresh snapshot catches up; from there on no event is lost.
+  ASSERT_TRUE(engine.Snapshot("s", &events, &revision).ok());
+  v1::SetStageRequest stage;
+  stage.set_scene_id("s");
+  stage.set_stage(v1::POST_GRASP);
+  ASSERT_TRUE(engine.SetStage(stage, &scene).ok());
+  events.clear();
+  ASSERT_TRUE(engine.WaitEvents("s", &revision, std::chrono::milliseconds(0), &events));
+  ASSERT_EQ(events.size(), 1u);
+  EXPECT_EQ(events[0].type(), v1::AnchorEvent::STAGE_CHANGED);
+  EXPECT_EQ(events[0].stage(), v1::POST_GRASP);
+}
+
 // A real store's file, closed cleanly (so everything is in the main file).
 std::string make_real_db(const TempDir& dir) {
   const std::string db = dir.file("real.db");
