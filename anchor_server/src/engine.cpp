@@ -281,9 +281,9 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
     state->rays.add_object(o.object_id, mesh, o.T_world_object);
     if (!upload.empty()) uploads.emplace_back(o.mesh_key, std::move(upload));
     state->objects.push_back(o);
-    stored.objects.push_back(o);
   }
   state->rays.commit();
+  stored.objects = state->objects;
   std::unique_lock<std::shared_mutex> lock(scenes_mutex_);
   if (scenes_.count(req.scene_id())) {
     return Status(StatusCode::ALREADY_EXISTS, "scene_id: scene '" + req.scene_id() + "' already exists");
