@@ -33,6 +33,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 add_subdirectory(protos)
 add_subdirectory(projection)
 add_subdirectory(anchor_server)
+add_subdirectory(sim_backend)
 add_subdirectory(experiments)
 
 if(SPACEVLA_BUILD_TESTS)
