@@ -1,4 +1,4 @@
-foreach(part model render)
+foreach(part model render scene control)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt")
     add_subdirectory(${part})
   endif()
