@@ -1,0 +1,227 @@
+#include "spacevla/sim_backend/cartesian_controller.hpp"
+
+#include <Eigen/Cholesky>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+
+namespace spacevla::sim_backend {
+
+namespace {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
+std::string format_value(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+// World-frame rotation vector w with R_target = exp([w]) * R_current.
+Eigen::Vector3d rotation_error(const Eigen::Matrix3d& R_target, const Eigen::Matrix3d& R_current) {
+  const Eigen::AngleAxisd aa(R_target * R_current.transpose());
+  return aa.angle() * aa.axis();
+}
+
+}  // namespace
+
+void CartesianController::validate(const double* action, std::size_t n) {
+  if (action == nullptr && n > 0) throw std::invalid_argument("action is a null pointer");
+  if (n != kActionSize) {
+    const std::string layout = " components, expected 7 [dx dy dz droll dpitch dyaw gripper]";
+    if (n < kActionSize)
+      throw std::invalid_argument("action[" + std::to_string(n) + "] is missing: action has " +
+                                  std::to_string(n) + layout);
+    throw std::invalid_argument("action[" + std::to_string(kActionSize) + "] = " +
+                                format_value(action[kActionSize]) + " is extra: action has " +
+                                std::to_string(n) + layout);
+  }
+  for (std::size_t i = 0; i < n; ++i)
+    if (!std::isfinite(action[i]))
+      throw std::invalid_argument("action[" + std::to_string(i) + "] = " + format_value(action[i]) +
+                                  " is not finite");
+}
+
+CartesianController::CartesianController(Ur3Model& ur3, CartesianControllerConfig config)
+    : CartesianController(ur3.model(), ur3.data(), config) {}
+
+CartesianController::CartesianController(const mjModel* m, mjData* d, CartesianControllerConfig config)
+    : m_(m), d_(d), config_(config) {
+  if (!m_ || !d_) throw std::invalid_argument("CartesianController: model and data must not be null");
+  if (!(config_.control_period_s > 0) || !(config_.max_translation_m >= 0) ||
+      !(config_.max_rotation_rad >= 0) || !(config_.ik_damping >= 0) || config_.ik_max_iterations < 1 ||
+      !(config_.max_joint_speed_fraction > 0))
+    throw std::invalid_argument(
+        "CartesianController: config needs control_period_s > 0, limits >= 0, ik_damping >= 0, "
+        "ik_max_iterations >= 1, max_joint_speed_fraction > 0");
+  idx_ = Ur3Indices::find(m_);
+  substeps_ = static_cast<int>(std::lround(config_.control_period_s / m_->opt.timestep));
+  if (substeps_ < 1)
+    throw std::invalid_argument("CartesianController: control_period_s " +
+                                format_value(config_.control_period_s) + " is shorter than the timestep " +
+                                format_value(m_->opt.timestep));
+  for (int i = 0; i < 6; ++i) {
+    const int j = idx_.arm_joint[i];
+    const int a = idx_.arm_actuator[i];
+    if (m_->jnt_limited[j]) {
+      q_lo_[i] = m_->jnt_range[2 * j] + config_.joint_limit_margin_rad;
+      q_hi_[i] = m_->jnt_range[2 * j + 1] - config_.joint_limit_margin_rad;
+    } else {
+      q_lo_[i] = -1e10;
+      q_hi_[i] = 1e10;
+    }
+    kp_[i] = m_->actuator_gainprm[a * mjNGAIN];
+    if (!(kp_[i] > 0))
+      throw std::invalid_argument(std::string("CartesianController: actuator '") + kArmActuatorNames[i] +
+                                  "' is not a position servo with kp > 0");
+    if (m_->actuator_ctrllimited[a]) {
+      ctrl_lo_[i] = m_->actuator_ctrlrange[2 * a];
+      ctrl_hi_[i] = m_->actuator_ctrlrange[2 * a + 1];
+    } else {
+      ctrl_lo_[i] = -1e10;
+      ctrl_hi_[i] = 1e10;
+    }
+  }
+  scratch_ = mj_makeData(m_);
+  if (!scratch_) throw std::runtime_error("CartesianController: cannot allocate scratch mjData");
+  jacp_.assign(3 * static_cast<std::size_t>(m_->nv), 0.0);
+  jacr_.assign(3 * static_cast<std::size_t>(m_->nv), 0.0);
+  bias_.assign(static_cast<std::size_t>(m_->nv), 0.0);
+  reset();
+}
+
+CartesianController::~CartesianController() { mj_deleteData(scratch_); }
+
+void CartesianController::load_scratch(const JointVector& q) {
+  std::copy(d_->qpos, d_->qpos + m_->nq, scratch_->qpos);
+  for (int i = 0; i < 6; ++i) scratch_->qpos[idx_.arm_qpos[i]] = q[i];
+  mj_kinematics(m_, scratch_);
+  mj_comPos(m_, scratch_);
+}
+
+Eigen::Isometry3d CartesianController::fk_tcp(const JointVector& q) {
+  load_scratch(q);
+  return site_pose(scratch_, idx_.tcp_site);
+}
+
+JointVector CartesianController::servo_targets(const JointVector& q) {
+  JointVector c = q;
+  if (config_.gravity_feedforward) {
+    load_scratch(q);  // scratch qvel stays zero: mj_rne gives the gravity torques only
+    mj_comVel(m_, scratch_);
+    mj_rne(m_, scratch_, 0, bias_.data());
+    for (int i = 0; i < 6; ++i) c[i] += bias_[idx_.arm_dof[i]] / kp_[i];
+  }
+  for (int i = 0; i < 6; ++i) c[i] = std::clamp(c[i], ctrl_lo_[i], ctrl_hi_[i]);
+  return c;
+}
+
+void CartesianController::reset() {
+  for (int i = 0; i < 6; ++i) q_cmd_[i] = std::clamp(d_->qpos[idx_.arm_qpos[i]], q_lo_[i], q_hi_[i]);
+  T_world_tcpTarget_ = fk_tcp(q_cmd_);
+  ctrl_prev_ = servo_targets(q_cmd_);
+}
+
+StepResult CartesianController::step(const double* action, std::size_t n) {
+  validate(action, n);  // throws before anything changes
+
+  StepResult r;
+  // 1. clamp and compose the commanded target.
+  for (std::size_t i = 0; i < kActionSize; ++i) {
+    double lo, hi;
+    if (i < 3) {
+      lo = -config_.max_translation_m;
+      hi = config_.max_translation_m;
+    } else if (i < 6) {
+      lo = -config_.max_rotation_rad;
+      hi = config_.max_rotation_rad;
+    } else {
+      lo = 0.0;
+      hi = 1.0;
+    }
+    r.applied[i] = std::clamp(action[i], lo, hi);
+    r.clamped_component[i] = r.applied[i] != action[i];
+    r.clamped = r.clamped || r.clamped_component[i];
+  }
+  const Eigen::Vector3d p_target =
+      T_world_tcpTarget_.translation() + Eigen::Vector3d(r.applied[0], r.applied[1], r.applied[2]);
+  const Eigen::Matrix3d R_delta = (Eigen::AngleAxisd(r.applied[5], Eigen::Vector3d::UnitZ()) *
+                                   Eigen::AngleAxisd(r.applied[4], Eigen::Vector3d::UnitY()) *
+                                   Eigen::AngleAxisd(r.applied[3], Eigen::Vector3d::UnitX()))
+                                      .toRotationMatrix();
+  Eigen::Matrix3d R_target = R_delta * T_world_tcpTarget_.linear();
+  // Re-orthonormalise so repeated products do not drift.
+  R_target = Eigen::Quaterniond(R_target).normalized().toRotationMatrix();
+
+  // 2. damped least squares IK from the previous command.
+  JointVector q = q_cmd_;
+  const double lambda2 = config_.ik_damping * config_.ik_damping;
+  Vector6d e;
+  Eigen::Matrix<double, 6, 6> J;
+  auto residual = [&](const JointVector& qq) {
+    const Eigen::Isometry3d T = fk_tcp(qq);  // leaves scratch kinematics at qq
+    e.head<3>() = p_target - T.translation();
+    e.tail<3>() = rotation_error(R_target, T.linear());
+  };
+  residual(q);
+  for (int it = 0; it < config_.ik_max_iterations; ++it) {
+    if (e.head<3>().norm() < config_.ik_tolerance_m && e.tail<3>().norm() < config_.ik_tolerance_rad) break;
+    mj_jacSite(m_, scratch_, jacp_.data(), jacr_.data(), idx_.tcp_site);
+    for (int i = 0; i < 6; ++i) {
+      const int dof = idx_.arm_dof[i];
+      for (int k = 0; k < 3; ++k) {
+        J(k, i) = jacp_[k * m_->nv + dof];
+        J(3 + k, i) = jacr_[k * m_->nv + dof];
+      }
+    }
+    const Matrix6d A = J * J.transpose() + lambda2 * Matrix6d::Identity();
+    const Vector6d dq = J.transpose() * A.ldlt().solve(e);
+    for (int i = 0; i < 6; ++i) q[i] = std::clamp(q[i] + dq[i], q_lo_[i], q_hi_[i]);
+    ++r.ik_iterations;
+    residual(q);
+  }
+
+  // 3. joint-speed limit: scale the whole joint step uniformly.
+  double scale = 1.0;
+  for (int i = 0; i < 6; ++i) {
+    const double max_dq = config_.max_joint_speed_fraction * kUr3MaxSpeed[i] * config_.control_period_s;
+    const double dq = std::abs(q[i] - q_cmd_[i]);
+    if (dq > max_dq) scale = std::min(scale, max_dq / dq);
+  }
+  if (scale < 1.0) {
+    r.speed_limited = true;
+    for (int i = 0; i < 6; ++i) q[i] = q_cmd_[i] + scale * (q[i] - q_cmd_[i]);
+    residual(q);
+  }
+  r.ik_position_error_m = e.head<3>().norm();
+  r.ik_rotation_error_rad = e.tail<3>().norm();
+
+  // 4. commit the target, re-anchored to what is commanded when it was not reached.
+  if (r.ik_position_error_m > config_.reanchor_tolerance_m ||
+      r.ik_rotation_error_rad > config_.reanchor_tolerance_rad) {
+    r.target_reanchored = true;
+    T_world_tcpTarget_ = fk_tcp(q);
+  } else {
+    T_world_tcpTarget_.linear() = R_target;
+    T_world_tcpTarget_.translation() = p_target;
+  }
+
+  // 5. smooth servo targets over the substeps.
+  const JointVector ctrl_new = servo_targets(q);
+  d_->ctrl[idx_.gripper_actuator] = r.applied[6];
+  for (int s = 1; s <= substeps_; ++s) {
+    const double a = static_cast<double>(s) / substeps_;
+    for (int i = 0; i < 6; ++i)
+      d_->ctrl[idx_.arm_actuator[i]] = ctrl_prev_[i] + a * (ctrl_new[i] - ctrl_prev_[i]);
+    mj_step(m_, d_);
+  }
+  ctrl_prev_ = ctrl_new;
+  q_cmd_ = q;
+  return r;
+}
+
+}  // namespace spacevla::sim_backend
