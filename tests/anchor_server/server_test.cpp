@@ -745,7 +745,9 @@ TEST_F(ServerTest, DeleteSceneRacingCreateAnchorNeverAnswersInternal) {
     for (StatusCode code : codes) {
       ASSERT_TRUE(code == StatusCode::OK || code == StatusCode::NOT_FOUND) << "code " << code;
       if (code == StatusCode::NOT_FOUND) deleted = true;
-      if (deleted) EXPECT_EQ(code, StatusCode::NOT_FOUND) << "a create succeeded after the scene was deleted";
+      if (deleted) {
+        EXPECT_EQ(code, StatusCode::NOT_FOUND) << "a create succeeded after the scene was deleted";
+      }
     }
     EXPECT_TRUE(deleted);
   }
