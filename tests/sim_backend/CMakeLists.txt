@@ -1,4 +1,4 @@
-foreach(part model render scene control task)
+foreach(part model render scene control task expert sim)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt")
     add_subdirectory(${part})
   endif()
