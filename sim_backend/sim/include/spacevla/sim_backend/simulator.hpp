@@ -1,0 +1,129 @@
+// Simulator: one tabletop episode at a time — the MuJoCo scene (tabletop.hpp), the Cartesian
+// controller (cartesian_controller.hpp), headless rendering (renderer.hpp) and the task monitor
+// (task_monitor.hpp) behind reset / step / observation. The gRPC SimService is a thin adapter over it.
+//
+// Episodes are deterministic per seed: the seed picks (unless given) the object, the grasp affordance,
+// the object's planar pose in kReachRegion (side affordances turned to a reachable yaw), the place
+// spot on the table, and the camera path's randomness.
+//
+// Anchors of an episode: the grasp anchor is the chosen affordance's point on the object (object
+// frame, radius grasp_radius_m); the place anchor is the place spot on the table top (world frame,
+// radius place_radius_m), where the object's centre should end.
+//
+// Cameras (each observation carries the camera model in the projection library's convention):
+//   static   the scene's fixed "front" camera;
+//   orbit    circles the reach region's centre, one revolution per orbit_period_s;
+//   jitter   the front camera shaken by seeded hand-held noise (a few mm, a fraction of a degree);
+//   scripted a path file: one "eye_x eye_y eye_z target_x target_y target_z" line per control step
+//            (metres, world frame), the last line held.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "spacevla/projection/camera.hpp"
+#include "spacevla/sim_backend/cartesian_controller.hpp"
+#include "spacevla/sim_backend/renderer.hpp"
+#include "spacevla/sim_backend/tabletop.hpp"
+#include "spacevla/sim_backend/task_monitor.hpp"
+
+namespace spacevla::sim_backend {
+
+enum class CameraMotion { kStatic, kOrbit, kJitter, kScripted };
+// "static" | "orbit" | "jitter" | "scripted"; throws std::invalid_argument naming the accepted ones.
+CameraMotion parse_camera_motion(const std::string& name);
+
+struct SimOptions {
+  std::string assets_dir = default_assets_dir();
+  std::string gl_backend = "auto";
+  bool shadows = false;          // shadows cost several times the frame (renderer.hpp)
+  double grasp_radius_m = 0.02;
+  double place_radius_m = 0.03;
+  double orbit_radius_m = 0.75;  // horizontal distance of the orbiting camera from the region centre
+  double orbit_height_m = 0.45;
+  double orbit_period_s = 20.0;
+  double fovy_deg = 45.0;
+  TaskRules rules;
+};
+
+struct EpisodeConfig {
+  uint64_t seed = 0;
+  std::string object;            // empty: chosen by the seed
+  std::string affordance;        // empty: chosen by the seed
+  CameraMotion camera_motion = CameraMotion::kStatic;
+  std::string camera_path_file;  // kScripted only
+  int width = 224;
+  int height = 224;
+  bool want_depth = false;
+  bool want_segmentation = false;
+};
+
+struct SimObservation {
+  Frame frame;                               // rgb (and depth / segmentation on request)
+  projection::Camera camera;                 // intrinsics + T_world_cam of this frame
+  Eigen::Isometry3d T_world_object = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();
+  JointVector joint_positions_rad{};
+  double gripper_opening = 1;                // [0 closed, 1 open], measured from the pad gap
+  TaskEvents events;
+  double time_s = 0;
+  int step_index = 0;
+};
+
+// What the episode is about; fixed at reset.
+struct EpisodeInfo {
+  std::string object;
+  std::string affordance;
+  TabletopSpec spec;
+  TaskAnchors anchors;                       // grasp anchor (object frame) and place anchor (world)
+  Eigen::Isometry3d T_object_grasp = Eigen::Isometry3d::Identity();  // grasp site: z = approach
+};
+
+class Simulator {
+ public:
+  explicit Simulator(SimOptions options = {});
+  ~Simulator();
+  Simulator(const Simulator&) = delete;
+  Simulator& operator=(const Simulator&) = delete;
+
+  // Starts a new episode. Throws std::invalid_argument for an unknown object / affordance / camera
+  // file or a bad image size (the previous episode, if any, is then left as it was).
+  const SimObservation& reset(const EpisodeConfig& config);
+  // Executes one 7-DoF action (cartesian_controller.hpp) and renders the next observation. Throws
+  // std::invalid_argument for a bad action (the episode is left intact), std::logic_error before
+  // the first reset.
+  const SimObservation& step(const double* action, size_t n);
+  const SimObservation& step(const std::array<double, 7>& action) { return step(action.data(), action.size()); }
+
+  const SimObservation& observation() const { return observation_; }
+  const EpisodeInfo& episode() const { return episode_; }
+  bool has_episode() const { return data_ != nullptr; }
+  const mjModel* model() const { return model_.get(); }
+  const mjData* data() const { return data_.get(); }
+  const TabletopIndices& indices() const { return indices_; }
+  const SimOptions& options() const { return options_; }
+
+ private:
+  void observe();
+  projection::Isometry3d camera_pose(int step_index);
+
+  SimOptions options_;
+  EpisodeConfig config_;
+  EpisodeInfo episode_;
+  MjModelPtr model_;
+  MjDataPtr data_;
+  TabletopIndices indices_;
+  std::unique_ptr<CartesianController> controller_;
+  std::unique_ptr<Renderer> renderer_;
+  TaskMonitor monitor_;
+  SimObservation observation_;
+  std::mt19937_64 camera_rng_;
+  Eigen::Matrix<double, 6, 1> jitter_offset_ = Eigen::Matrix<double, 6, 1>::Zero();  // x y z, roll pitch yaw
+  std::vector<std::array<double, 6>> camera_path_;  // scripted: eye + target per step
+  double rest_z_m_ = 0;
+};
+
+}  // namespace spacevla::sim_backend

@@ -1,0 +1,251 @@
+#include "spacevla/sim_backend/simulator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include "spacevla/projection/asset_catalog.hpp"
+
+namespace spacevla::sim_backend {
+
+namespace pj = spacevla::projection;
+
+namespace {
+
+// The reach region's centre, 5 cm above the table: what the moving cameras look at.
+const Eigen::Vector3d kLookAt(0.5 * (kReachRegion.x_min + kReachRegion.x_max),
+                              0.5 * (kReachRegion.y_min + kReachRegion.y_max), kTableTopZ + 0.05);
+// Where place spots are drawn (world frame, on the table, reachable), and how far from the object.
+constexpr PlanarRegion kPlaceRegion = {0.22, 0.38, -0.20, 0.20};
+constexpr double kMinPlaceDistance_m = 0.15;
+// Hand-held jitter: an AR(1) random walk per axis (offset <- decay * offset + noise).
+constexpr double kJitterDecay = 0.8;
+constexpr double kJitterStep_m = 0.002;
+constexpr double kJitterStep_rad = 0.003;
+
+std::vector<std::array<double, 6>> read_camera_path(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument("camera_path_file: cannot open '" + path + "'");
+  std::vector<std::array<double, 6>> poses;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[line.find_first_not_of(" \t")] == '#') continue;
+    std::istringstream fields(line);
+    std::array<double, 6> p{};
+    for (double& v : p) fields >> v;
+    bool finite = true;
+    for (double v : p) finite = finite && std::isfinite(v);
+    if (fields.fail() || !finite) {
+      throw std::invalid_argument("camera_path_file '" + path + "' line " + std::to_string(number) +
+                                  ": expected 6 finite numbers 'eye_x eye_y eye_z target_x target_y target_z'");
+    }
+    poses.push_back(p);
+  }
+  if (poses.empty()) throw std::invalid_argument("camera_path_file '" + path + "': no camera poses");
+  return poses;
+}
+
+bool contains(const std::vector<int>& ids, int id) { return std::find(ids.begin(), ids.end(), id) != ids.end(); }
+
+}  // namespace
+
+CameraMotion parse_camera_motion(const std::string& name) {
+  if (name == "static") return CameraMotion::kStatic;
+  if (name == "orbit") return CameraMotion::kOrbit;
+  if (name == "jitter") return CameraMotion::kJitter;
+  if (name == "scripted") return CameraMotion::kScripted;
+  throw std::invalid_argument("camera motion '" + name + "' is not static, orbit, jitter or scripted");
+}
+
+Simulator::Simulator(SimOptions options) : options_(std::move(options)) {}
+Simulator::~Simulator() = default;
+
+const SimObservation& Simulator::reset(const EpisodeConfig& config) {
+  if (config.width < 16 || config.width > 4096 || config.height < 16 || config.height > 4096) {
+    throw std::invalid_argument("image size " + std::to_string(config.width) + "x" + std::to_string(config.height) +
+                                " is outside [16, 4096]");
+  }
+  std::mt19937_64 rng(config.seed);
+  auto uniform = [&rng](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng); };
+
+  // What the episode is about: object, affordance, poses — all from the seed unless given.
+  EpisodeInfo episode;
+  episode.object = config.object.empty()
+                       ? kTabletopObjects[std::uniform_int_distribution<size_t>(0, kTabletopObjects.size() - 1)(rng)]
+                       : config.object;
+  if (std::find(kTabletopObjects.begin(), kTabletopObjects.end(), episode.object) == kTabletopObjects.end()) {
+    throw std::invalid_argument("object: '" + episode.object + "' is not mug, pot, thermos or saucepan");
+  }
+  const pj::AssetCatalog catalog(options_.assets_dir);
+  const pj::ObjectAsset& asset = catalog.object(episode.object);
+  if (config.affordance.empty()) {
+    episode.affordance = asset.grasps[std::uniform_int_distribution<size_t>(0, asset.grasps.size() - 1)(rng)].name;
+  } else {
+    episode.affordance = config.affordance;
+  }
+  const pj::GraspAffordance* grasp = nullptr;
+  for (const pj::GraspAffordance& g : asset.grasps) {
+    if (g.name == episode.affordance) grasp = &g;
+  }
+  if (grasp == nullptr) {
+    std::string known;
+    for (const pj::GraspAffordance& g : asset.grasps) known += (known.empty() ? "" : ", ") + g.name;
+    throw std::invalid_argument("affordance: '" + episode.affordance + "' is not one of " + episode.object + "'s (" +
+                                known + ")");
+  }
+  TabletopSpec& spec = episode.spec;
+  spec.assets_dir = options_.assets_dir;
+  spec.object = episode.object;
+  spec.x = uniform(kReachRegion.x_min + 0.02, kReachRegion.x_max - 0.02);
+  spec.y = uniform(kReachRegion.y_min + 0.02, kReachRegion.y_max - 0.02);
+  const bool side_grasp = grasp->approach_object.head<2>().norm() >= 0.7;
+  spec.yaw = side_grasp ? reachable_yaw(spec, episode.affordance, spec.x, spec.y, rng() % 2 ? +1 : -1)
+                        : uniform(-M_PI, M_PI);
+  Eigen::Vector2d place(uniform(kPlaceRegion.x_min, kPlaceRegion.x_max), uniform(kPlaceRegion.y_min, kPlaceRegion.y_max));
+  for (int tries = 0; tries < 1000 && (place - Eigen::Vector2d(spec.x, spec.y)).norm() < kMinPlaceDistance_m; ++tries) {
+    place = Eigen::Vector2d(uniform(kPlaceRegion.x_min, kPlaceRegion.x_max), uniform(kPlaceRegion.y_min, kPlaceRegion.y_max));
+  }
+  episode.anchors.p_object_grasp = grasp->p_object;
+  episode.anchors.grasp_radius_m = options_.grasp_radius_m;
+  episode.anchors.p_world_place = Eigen::Vector3d(place.x(), place.y(), kTableTopZ);
+  episode.anchors.place_radius_m = options_.place_radius_m;
+  std::vector<std::array<double, 6>> camera_path;
+  if (config.camera_motion == CameraMotion::kScripted) camera_path = read_camera_path(config.camera_path_file);
+
+  // Build the new episode aside; the members change only once everything has worked.
+  MjModelPtr model = load_tabletop(spec);
+  MjDataPtr data(mj_makeData(model.get()));
+  if (!data) throw std::runtime_error("mj_makeData failed");
+  const TabletopIndices indices = TabletopIndices::find(model.get());
+  reset_to_home(model.get(), data.get(), kTabletopReadyQ);
+  auto controller = std::make_unique<CartesianController>(model.get(), data.get());
+  controller->reset();
+  RendererOptions render_options;
+  render_options.width = config.width;
+  render_options.height = config.height;
+  render_options.gl_backend = options_.gl_backend;
+  render_options.shadows = options_.shadows;
+  renderer_.reset();  // one GL context at a time
+  auto renderer = std::make_unique<Renderer>(model.get(), render_options);
+  {
+    const Eigen::Isometry3d T_world_object = object_pose(spec);
+    episode.T_object_grasp = T_world_object.inverse() * site_pose(data.get(), indices.grasp_sites.at(episode.affordance));
+    rest_z_m_ = T_world_object.translation().z();
+  }
+
+  config_ = config;
+  episode_ = std::move(episode);
+  camera_path_ = std::move(camera_path);
+  controller_ = std::move(controller);
+  renderer_ = std::move(renderer);
+  indices_ = indices;
+  data_ = std::move(data);
+  model_ = std::move(model);
+  camera_rng_.seed(config.seed ^ 0x9E3779B97F4A7C15ull);
+  monitor_.reset(episode_.anchors, rest_z_m_, options_.rules);
+  observation_ = SimObservation{};
+  observe();
+  return observation_;
+}
+
+const SimObservation& Simulator::step(const double* action, size_t n) {
+  if (!data_) throw std::logic_error("Simulator::step before the first reset");
+  controller_->step(action, n);  // validates first: a bad action changes nothing
+  ++observation_.step_index;
+  observe();
+  return observation_;
+}
+
+projection::Isometry3d Simulator::camera_pose(int step_index) {
+  const double t = step_index * controller_->substeps() * model_->opt.timestep;
+  switch (config_.camera_motion) {
+    case CameraMotion::kOrbit: {
+      const double theta = 2.0 * M_PI * t / options_.orbit_period_s;
+      const Eigen::Vector3d eye = kLookAt + Eigen::Vector3d(options_.orbit_radius_m * std::cos(theta),
+                                                            options_.orbit_radius_m * std::sin(theta),
+                                                            options_.orbit_height_m);
+      return pj::look_at(eye, kLookAt);
+    }
+    case CameraMotion::kScripted: {
+      const auto& p = camera_path_[std::min(static_cast<size_t>(step_index), camera_path_.size() - 1)];
+      return pj::look_at(Eigen::Vector3d(p[0], p[1], p[2]), Eigen::Vector3d(p[3], p[4], p[5]));
+    }
+    default:
+      return pj::Isometry3d::Identity();  // static and jitter start from the model's front camera
+  }
+}
+
+void Simulator::observe() {
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  SimObservation& obs = observation_;
+  obs.time_s = d->time;
+
+  // Privileged state for the task rules.
+  TaskStepInput in;
+  in.time_s = d->time;
+  const int body = indices_.object_body;
+  in.T_world_object = pj::make_pose(Eigen::Vector3d(d->xpos[3 * body], d->xpos[3 * body + 1], d->xpos[3 * body + 2]),
+                                    Eigen::Quaterniond(d->xquat[4 * body], d->xquat[4 * body + 1],
+                                                       d->xquat[4 * body + 2], d->xquat[4 * body + 3]));
+  in.p_object_centre = in.T_world_object.inverse() * site_pose(d, indices_.object_center_site).translation();
+  in.v_world_object = Eigen::Vector3d(d->qvel[indices_.object_dof], d->qvel[indices_.object_dof + 1],
+                                      d->qvel[indices_.object_dof + 2]);  // free joint: world linear velocity
+  Eigen::Vector3d pad_points[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  int pad_counts[2] = {0, 0};
+  for (int i = 0; i < d->ncon; ++i) {
+    const mjContact& c = d->contact[i];
+    const bool object1 = contains(indices_.object_collision_geoms, c.geom1);
+    const bool object2 = contains(indices_.object_collision_geoms, c.geom2);
+    if (!object1 && !object2) continue;
+    const int other = object1 ? c.geom2 : c.geom1;
+    for (int pad = 0; pad < 2; ++pad) {
+      if (other == indices_.robot.pad_geom[pad]) {
+        pad_points[pad] += Eigen::Vector3d(c.pos[0], c.pos[1], c.pos[2]);
+        ++pad_counts[pad];
+      }
+    }
+    if (contains(indices_.table_collision_geoms, other)) in.object_on_table = true;
+  }
+  in.left_pad_contact = pad_counts[0] > 0;
+  in.right_pad_contact = pad_counts[1] > 0;
+  if (in.left_pad_contact && in.right_pad_contact) {
+    in.p_world_pad_contacts = 0.5 * (pad_points[0] / pad_counts[0] + pad_points[1] / pad_counts[1]);
+  }
+  obs.events = monitor_.update(in);
+  obs.T_world_object = in.T_world_object;
+
+  // Robot state.
+  for (int j = 0; j < 6; ++j) obs.joint_positions_rad[j] = d->qpos[indices_.robot.arm_qpos[j]];
+  obs.T_world_tcp = site_pose(d, indices_.robot.tcp_site);
+  const double pad_distance = (geom_pose(d, indices_.robot.pad_geom[0]).translation() -
+                               geom_pose(d, indices_.robot.pad_geom[1]).translation()).norm();
+  obs.gripper_opening = std::clamp((pad_distance - 2.0 * kPadHalfThickness) / kGripperMaxWidth, 0.0, 1.0);
+
+  // The frame and the camera it was taken with.
+  RenderCamera camera = RenderCamera::model_camera(indices_.front_camera);
+  if (config_.camera_motion == CameraMotion::kOrbit || config_.camera_motion == CameraMotion::kScripted) {
+    camera = RenderCamera::free_camera(camera_pose(obs.step_index), options_.fovy_deg);
+  } else if (config_.camera_motion == CameraMotion::kJitter) {
+    Eigen::Matrix<double, 6, 1>& offset = jitter_offset_;
+    if (obs.step_index == 0) offset.setZero();
+    std::normal_distribution<double> noise(0.0, 1.0);
+    for (int k = 0; k < 6; ++k) offset[k] = kJitterDecay * offset[k] + (k < 3 ? kJitterStep_m : kJitterStep_rad) * noise(camera_rng_);
+    const pj::Camera front = renderer_->camera_model(d, camera);
+    pj::Isometry3d T = front.T_world_cam;
+    T.translation() += offset.head<3>();
+    T.linear() = (Eigen::AngleAxisd(offset[3], Eigen::Vector3d::UnitX()) *
+                  Eigen::AngleAxisd(offset[4], Eigen::Vector3d::UnitY()) *
+                  Eigen::AngleAxisd(offset[5], Eigen::Vector3d::UnitZ())).toRotationMatrix() * T.linear();
+    camera = RenderCamera::free_camera(T, m->cam_fovy[indices_.front_camera]);
+  }
+  RenderRequest what;
+  what.depth = config_.want_depth;
+  what.segmentation = config_.want_segmentation;
+  renderer_->render(d, camera, &obs.frame, what);
+  obs.camera = renderer_->camera_model(d, camera);
+}
+
+}  // namespace spacevla::sim_backend
