@@ -1,4 +1,4 @@
-foreach(part model render scene control task expert sim)
+foreach(part model render scene control task expert sim service)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt")
     add_subdirectory(${part})
   endif()

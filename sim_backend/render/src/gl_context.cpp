@@ -140,6 +140,11 @@ class EglContext final : public GlContext {
       throw std::runtime_error("eglMakeCurrent failed, EGL error " + hex(g_egl.GetError()));
     }
   }
+  void release() override {
+    if (g_egl.GetCurrentContext() == context_) {
+      g_egl.MakeCurrent(g_egl.display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+    }
+  }
   GlBackend backend() const override { return GlBackend::kEgl; }
   void* proc_address(const char* name) const override {
     return reinterpret_cast<void*>(g_egl.GetProcAddress(name));
@@ -234,6 +239,9 @@ class OsmesaContext final : public GlContext {
     if (!g_osmesa.MakeCurrent(context_, buffer_.data(), kGlUnsignedByte, width_, height_)) {
       throw std::runtime_error("OSMesaMakeCurrent failed");
     }
+  }
+  void release() override {
+    if (g_osmesa.GetCurrentContext() == context_) g_osmesa.MakeCurrent(nullptr, nullptr, 0, 0, 0);
   }
   GlBackend backend() const override { return GlBackend::kOsmesa; }
   void* proc_address(const char* name) const override { return g_osmesa.GetProcAddress(name); }

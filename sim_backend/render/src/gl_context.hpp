@@ -13,8 +13,23 @@ class GlContext {
  public:
   virtual ~GlContext() = default;
   virtual void make_current() = 0;  // throws std::runtime_error when the context cannot be made current
+  // Un-binds the context from the calling thread, so that the next call may come from another thread
+  // (a gRPC server runs each call on whichever pool thread is free).
+  virtual void release() = 0;
   virtual GlBackend backend() const = 0;
   virtual void* proc_address(const char* name) const = 0;
+};
+
+// Current on the calling thread for one scope: made current on entry, released on exit.
+class CurrentContext {
+ public:
+  explicit CurrentContext(GlContext& gl) : gl_(gl) { gl_.make_current(); }
+  ~CurrentContext() { gl_.release(); }
+  CurrentContext(const CurrentContext&) = delete;
+  CurrentContext& operator=(const CurrentContext&) = delete;
+
+ private:
+  GlContext& gl_;
 };
 
 // `requested` after the SPACEVLA_GL override; kAuto tries EGL then OSMesa. Throws std::runtime_error

@@ -214,6 +214,7 @@ Renderer::Renderer(mjModel* model, const RendererOptions& options) : impl_(std::
   s.rgb_bottom_up.resize(3 * n);
   s.depth_bottom_up.resize(n);
   s.geom_of_segcolour.reserve(static_cast<size_t>(s.scene.maxgeom) + 1);
+  s.gl->release();  // every later call binds it on its own thread (detail::CurrentContext)
 }
 
 Renderer::~Renderer() = default;
@@ -227,7 +228,7 @@ void Renderer::render(mjData* data, const RenderCamera& camera, Frame* out, cons
   projection::Intrinsics K;
   s.resolve(data, camera, &T_world_cam, &K);
 
-  s.gl->make_current();
+  const detail::CurrentContext current(*s.gl);
   mjr_setBuffer(mjFB_OFFSCREEN, &s.con);
   s.update_scene(data, T_world_cam, K);
   const mjrRect viewport{0, 0, s.width, s.height};
@@ -312,7 +313,7 @@ GlBackend Renderer::backend() const { return impl_->gl->backend(); }
 
 std::string Renderer::gl_renderer() const {
   using GetString = const unsigned char* (*)(unsigned);
-  impl_->gl->make_current();
+  const detail::CurrentContext current(*impl_->gl);
   auto get_string = reinterpret_cast<GetString>(impl_->gl->proc_address("glGetString"));
   if (!get_string) return "?";
   const unsigned char* renderer = get_string(0x1F01);  // GL_RENDERER

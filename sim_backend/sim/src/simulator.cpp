@@ -72,6 +72,7 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
 
   // What the episode is about: object, affordance, poses — all from the seed unless given.
   EpisodeInfo episode;
+  episode.seed = config.seed;
   episode.object = config.object.empty()
                        ? kTabletopObjects[std::uniform_int_distribution<size_t>(0, kTabletopObjects.size() - 1)(rng)]
                        : config.object;

@@ -75,6 +75,7 @@ struct SimObservation {
 
 // What the episode is about; fixed at reset.
 struct EpisodeInfo {
+  uint64_t seed = 0;
   std::string object;
   std::string affordance;
   TabletopSpec spec;

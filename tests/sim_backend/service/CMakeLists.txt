@@ -1,0 +1,4 @@
+add_executable(sim_service_tests sim_service_test.cpp)
+target_link_libraries(sim_service_tests PRIVATE spacevla_sim_service GTest::gtest_main)
+target_compile_definitions(sim_service_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+gtest_discover_tests(sim_service_tests DISCOVERY_TIMEOUT 60)
