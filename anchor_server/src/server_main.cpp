@@ -1,12 +1,12 @@
 // anchor_server: serves spacevla.v1.AnchorService (and grpc.health.v1.Health) over gRPC.
 #include <CLI/CLI.hpp>
 
-#include <csignal>
 #include <cstdlib>
 #include <iostream>
 #include <thread>
 
 #include "spacevla/anchor_server/service.hpp"
+#include "spacevla/wire/stop_signals.hpp"
 
 int main(int argc, char** argv) {
   using namespace spacevla::anchor_server;
@@ -32,12 +32,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   config.max_message_bytes = max_message_mb << 20;
 
-  // SIGINT / SIGTERM end the server cleanly: block them here and wait for them on a thread.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const spacevla::wire::StopSignals stop_signals;  // before any thread starts
 
   try {
     AnchorEngine engine(engine_options);
@@ -46,8 +41,7 @@ int main(int argc, char** argv) {
               << (config.bearer_token.empty() ? "" : ", token auth") << (config.tls_cert_file.empty() ? "" : ", TLS")
               << ")" << std::endl;
     std::thread stopper([&] {
-      int sig = 0;
-      sigwait(&signals, &sig);
+      const int sig = stop_signals.wait();
       std::cout << "anchor_server: signal " << sig << ", shutting down" << std::endl;
       server.Shutdown();
     });

@@ -1,11 +1,11 @@
 // sim_server: serves spacevla.v1.SimService (one MuJoCo UR3 tabletop episode at a time) over gRPC.
 #include <CLI/CLI.hpp>
 
-#include <csignal>
 #include <iostream>
 #include <thread>
 
 #include "spacevla/sim_backend/sim_service.hpp"
+#include "spacevla/wire/stop_signals.hpp"
 
 int main(int argc, char** argv) {
   using namespace spacevla::sim_backend;
@@ -20,11 +20,7 @@ int main(int argc, char** argv) {
   app.add_flag("--shadows", options.shadows, "render shadows (several times slower on CPU)");
   CLI11_PARSE(app, argc, argv);
 
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const spacevla::wire::StopSignals stop_signals;  // before any thread starts
   try {
     Simulator sim(options);
     SimServiceImpl service(sim);
@@ -38,8 +34,7 @@ int main(int argc, char** argv) {
     if (!server || port == 0) throw std::runtime_error("cannot listen on '" + listen + "'");
     std::cout << "sim_server listening on port " << port << std::endl;
     std::thread stopper([&] {
-      int sig = 0;
-      sigwait(&signals, &sig);
+      stop_signals.wait();
       server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
     });
     server->Wait();
