@@ -51,6 +51,20 @@ bool contains(const std::vector<int>& ids, int id) { return std::find(ids.begin(
 
 }  // namespace
 
+const JointVector& tabletop_start_q(const std::string& assets_dir) {
+  static const JointVector q = [&assets_dir] {
+    Ur3Model ur3(assets_dir + "/robots/ur3.xml");
+    ur3.set_arm_qpos(kTabletopReadyQ);
+    ur3.set_arm_ctrl(kTabletopReadyQ);
+    ur3.set_gripper_ctrl(1.0);
+    ur3.forward();
+    CartesianController controller(ur3);
+    for (int i = 0; i < 3; ++i) controller.step(Action{0, 0, 0.04, 0, 0, 0, 1});
+    return controller.q_cmd();
+  }();
+  return q;
+}
+
 CameraMotion parse_camera_motion(const std::string& name) {
   if (name == "static") return CameraMotion::kStatic;
   if (name == "orbit") return CameraMotion::kOrbit;
@@ -120,7 +134,7 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
   MjDataPtr data(mj_makeData(model.get()));
   if (!data) throw std::runtime_error("mj_makeData failed");
   const TabletopIndices indices = TabletopIndices::find(model.get());
-  reset_to_home(model.get(), data.get(), kTabletopReadyQ);
+  reset_to_home(model.get(), data.get(), tabletop_start_q(options_.assets_dir));
   auto controller = std::make_unique<CartesianController>(model.get(), data.get());
   controller->reset();
   RendererOptions render_options;

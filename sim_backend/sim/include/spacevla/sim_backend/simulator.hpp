@@ -32,6 +32,11 @@
 
 namespace spacevla::sim_backend {
 
+// Where episodes start: kTabletopReadyQ raised 12 cm with the tool still pointing down, so the open
+// gripper clears even a thermos (0.25 m tall) standing right under it. Computed once with the
+// Cartesian controller on the stand-alone robot (assets/robots/ur3.xml).
+const JointVector& tabletop_start_q(const std::string& assets_dir = default_assets_dir());
+
 enum class CameraMotion { kStatic, kOrbit, kJitter, kScripted };
 // "static" | "orbit" | "jitter" | "scripted"; throws std::invalid_argument naming the accepted ones.
 CameraMotion parse_camera_motion(const std::string& name);

@@ -1,0 +1,180 @@
+// The privileged scripted expert: a phase state machine that reads the TRUE object and tcp poses from
+// mjData and returns, once per control step, the next 7-DoF incremental action of the Cartesian
+// controller (cartesian_controller.hpp): [dx dy dz droll dpitch dyaw gripper], world-frame
+// translation (m), extrinsic world roll-pitch-yaw deltas (rad) about the tcp, gripper 0 closed /
+// 1 open. It is the demonstrator for data collection and the reference for event-level action errors.
+//
+// Frames (DESIGN.md section 4): metres, radians, world z up. The grasp target is the grasp site's
+// pose in the OBJECT frame (T_object_grasp: origin = the grasp point on the surface, z = the
+// approach vector, pointing away from the object towards where the gripper comes from). The place
+// target is a world point on the table where the OBJECT CENTRE (site "object_center") should end.
+//
+// Tool orientation at the grasp: tool z = -approach (the gripper moves along -approach into the
+// part); tool y (the pads' closing direction, ur3_robot.xml) = the grasp's closing axis, with the
+// sign closest to the current tool y (so the wrist turns the short way). expert_grasp_for() picks
+// the closing axis and depth per affordance:
+//   * top-down rims ("rim": approach mostly +z, point off the axis): pads close RADIALLY, across the
+//     wall; tcp kRimDepth below the rim top.
+//   * top-down handle (saucepan "handle"): pads close across the tube (object z x radial).
+//   * top-down point on the axis (thermos "cap"): free closing axis (the one nearest the current
+//     tool y, so the wrist does not turn).
+//   * side affordances (mug "handle", pot "handle_pos_x"/"handle_neg_x", thermos "body"): tool
+//     horizontal, pads close along object z x approach (across the vertical handle tube or the body).
+//
+// Phases (phase_name()):
+//   rise        tcp up to the transit height (object top + clearance_m, side grasps
+//               side_clearance_m) if it starts lower;
+//   transit     at the transit height to above the pre-grasp point, turning to the grasp orientation
+//               (side grasps: to the tool tilted horizontal, pointing side_tilt_rad counter-clockwise
+//               from the radial direction base -> tcp, which keeps the UR3's wrist above the tool
+//               instead of folding it under, into the table);
+//   turn        side grasps only: the tool turned about the world z axis to the grasp orientation;
+//   pregrasp    down to the pre-grasp pose: top-down grasps pregrasp_m out along the approach; side
+//               grasps pregrasp_side_m out along the approach AND as much up (straight out along an
+//               approach that faces the robot would fold the arm near its base);
+//   approach    to the grasp pose (tcp depth_m beyond the grasp point along -approach), slowing to
+//               slow_step_m per step within slow_zone_m;
+//   close       gripper 0, pose held, for close_steps steps;
+//   lift        straight up by lift_m;
+//   carry       horizontally until the object CENTRE (measured each step, so the grasp's lever arm and
+//               any slip are accounted for) is over the place point. Side grasps and long levers
+//               (saucepan handle) also turn the tool about world z by the base-frame angle between the
+//               object centre and the place point, i.e. the grasp configuration is carried as a joint-1
+//               turn would carry it, so the arm keeps the posture that reached the grasp;
+//   lower       down until the object touches the table (contact in mjData) or its bottom reaches
+//               place_clearance_m above the table top, slowing near it (the centre kept over the point);
+//   release     gripper 1, pose held, for open_steps steps;
+//   retreat     back out along the approach (tool -z): top-down by retreat_m; side grasps the way they
+//               came (pregrasp_side_m out and up);
+//   retreat_up  up by retreat_up_m;
+//   done        zero motion, gripper open.
+// Every step the grasp pose is recomputed from the object's measured pose until the gripper closes.
+//
+// Side-grasp rehearsal (rehearse_side_grasps): at the first act() of a side grasp the expert copies
+// mjData, and for tilt directions 90, 45, 135, 0, -45, -90, 180 deg runs its own phase machine with a
+// default-config CartesianController on the copy until the carry starts; it keeps the first tilt whose
+// rehearsal lifts the object >= 5 cm with no robot-table contact and no re-anchored target (else the
+// best-scoring one). The episode's mjData is never written. Cost: up to ~0.5 s of CPU per candidate.
+//
+// Command tracking: the expert integrates its own actions into T_world_tcpCmd (a copy of what the
+// controller composes), starting from the measured tcp at the first act(); it plans from that
+// commanded pose, not the lagging measured one. If the measured tcp strays from it by more than
+// resync_m / resync_rad (e.g. the controller re-anchored an unreachable target), it re-syncs to the
+// measured pose. So call act() exactly once per control step and execute what it returns.
+// Limits: translation norm <= max_step_m (0.04 m, under the controller's 0.05 clamp per component),
+// rotation angle <= max_rot_rad (0.15 rad; each RPY component stays under 0.2 rad).
+// Deterministic: no randomness, the result depends only on the mjData sequence.
+// Not thread-safe; one expert per episode (or reset() between episodes).
+#pragma once
+
+#include <Eigen/Geometry>
+#include <mujoco/mujoco.h>
+
+#include <array>
+#include <string>
+
+#include "spacevla/sim_backend/cartesian_controller.hpp"
+#include "spacevla/sim_backend/tabletop.hpp"
+
+namespace spacevla::sim_backend {
+
+struct ExpertGrasp {
+  // The grasp site in the object frame: origin on the surface, z = approach (outward).
+  Eigen::Isometry3d T_object_grasp = Eigen::Isometry3d::Identity();
+  // Object-frame direction the pads close along (perpendicular to the approach); zero = free
+  // (any direction perpendicular to the approach; the expert keeps the current tool y).
+  Eigen::Vector3d closing_axis_object = Eigen::Vector3d::Zero();
+  // tcp (pads' centre) this far beyond the grasp point along -approach when closing.
+  double depth_m = 0.02;
+};
+
+// The grasp of an affordance of the loaded object (site "grasp_<affordance>"), with the closing axis
+// and depth chosen as in the header comment. Throws std::invalid_argument for an unknown affordance.
+ExpertGrasp expert_grasp_for(const mjModel* m, const TabletopIndices& idx, const std::string& affordance);
+
+struct ExpertConfig {
+  double max_step_m = 0.04;        // translation per step (norm)
+  double max_rot_rad = 0.15;       // rotation angle per step
+  double slow_step_m = 0.01;       // near contact (grasp approach, placing)
+  double slow_zone_m = 0.03;       // distance to the goal below which slow_step_m applies
+  double clearance_m = 0.07;       // safe tcp height above the object's top during transit
+  double long_lever_m = 0.08;      // grasp-to-centre lever above which the carry turns the grasp
+  double side_clearance_m = 0.04;  // the same for side grasps (tool horizontal)
+  double pregrasp_m = 0.08;        // pre-grasp distance along the approach (top-down grasps)
+  double pregrasp_side_m = 0.04;   // side grasps: this far out along the approach and as far up
+  double lift_m = 0.10;
+  double place_clearance_m = 0.005;  // target object bottom height above the table when lowering
+  double retreat_m = 0.08;
+  double retreat_up_m = 0.06;
+  double side_tilt_rad = kPi / 2;  // side grasps: tilt the tool towards radial + this, then turn
+  // Side grasps: at the first act(), rehearse the grasp on a copy of mjData with a default
+  // CartesianController for several tilt directions and keep the first that works.
+  bool rehearse_side_grasps = true;
+  int rehearsal_steps = 120;
+  int close_steps = 5;
+  int open_steps = 3;
+  int settle_steps = 1;            // steps held at the grasp pose before closing
+  double reached_m = 1e-4;         // command-space goal tolerance
+  double reached_rad = 1e-3;
+  double resync_m = 0.03;
+  double resync_rad = 0.3;
+};
+
+enum class ExpertPhase { kRise, kTransit, kTurn, kPregrasp, kApproach, kClose, kLift, kCarry, kLower, kRelease,
+                         kRetreat, kRetreatUp, kDone };
+const char* expert_phase_name(ExpertPhase phase);
+
+class ScriptedExpert {
+ public:
+  // Non-owning: m must outlive the expert. p_world_place: where the object centre should end (its
+  // z is ignored: the object is put down on the table).
+  ScriptedExpert(const mjModel* m, const TabletopIndices& idx, const ExpertGrasp& grasp,
+                 const Eigen::Vector3d& p_world_place, ExpertConfig config = {});
+
+  // Restarts at phase rise (the next act() adopts the measured tcp as the commanded pose).
+  void reset();
+
+  // The next action from the current state; advances the phase machine by one control step.
+  Action act(const mjData* d);
+
+  ExpertPhase phase() const { return phase_; }
+  const char* phase_name() const { return expert_phase_name(phase_); }
+  int step_index() const { return steps_; }
+  const Eigen::Isometry3d& T_world_tcpCmd() const { return T_world_tcpCmd_; }
+
+  // Helpers on mjData, public for tests and the episode runner.
+  Eigen::Isometry3d object_pose(const mjData* d) const;        // T_world_object
+  Eigen::Vector3d object_centre_world(const mjData* d) const;  // object_center site
+  bool object_touches_table(const mjData* d) const;
+
+ private:
+  Eigen::Matrix3d grasp_rotation(const Eigen::Isometry3d& T_world_grasp) const;
+  // One step of the commanded pose towards (p, R), translation capped at step_m; true when reached.
+  bool move_towards(const Eigen::Vector3d& p_goal, const Eigen::Matrix3d& R_goal, double step_m, Action& a);
+  void enter(ExpertPhase p);
+  bool robot_touches_table(const mjData* d) const;
+  void plan_side_tilt(const mjData* d);
+
+  const mjModel* m_;
+  TabletopIndices idx_;
+  ExpertGrasp grasp_;
+  Eigen::Vector3d p_world_place_;
+  ExpertConfig cfg_;
+  Eigen::Vector3d p_object_centre_ = Eigen::Vector3d::Zero();  // in the object frame
+  double object_top_z_ = 0;  // highest point of the collision geoms, object frame (bound)
+  double object_bottom_z_ = 0;
+
+  ExpertPhase phase_ = ExpertPhase::kRise;
+  bool started_ = false;
+  bool rehearsal_ = false;  // this copy is rehearsing (no nested rehearsals)
+  int steps_ = 0;
+  int phase_steps_ = 0;
+  Eigen::Isometry3d T_world_tcpCmd_ = Eigen::Isometry3d::Identity();
+  Eigen::Matrix3d R_grasp_ = Eigen::Matrix3d::Identity();  // latched tool orientation at the grasp
+  bool have_R_grasp_ = false;
+  Eigen::Vector3d p_goal_ = Eigen::Vector3d::Zero();       // latched goals of some phases
+  Eigen::Matrix3d R_carry_ = Eigen::Matrix3d::Identity();  // tool orientation while carrying
+  double gripper_ = 1.0;
+};
+
+}  // namespace spacevla::sim_backend

@@ -1,0 +1,417 @@
+#include "spacevla/sim_backend/expert.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace spacevla::sim_backend {
+
+namespace {
+
+using Eigen::Isometry3d;
+using Eigen::Matrix3d;
+using Eigen::Vector3d;
+
+constexpr double kRimDepth = 0.015;         // tcp below the rim top (pads straddle the wall)
+constexpr double kTopHandleDepth = 0.02;    // saucepan handle, from above
+constexpr double kCapDepth = 0.01;
+constexpr double kSideHandleDepth = 0.006;  // loop handles, from the side
+constexpr double kBodyDepth = 0.025;        // thermos body, from the side
+constexpr double kSideToolZ = 0.7;          // |tool z . world z| below this: a side grasp
+
+// Per-component extrinsic RPY of R = Rz(yaw) Ry(pitch) Rx(roll) (the controller's composition).
+Vector3d rpy_of(const Matrix3d& R) {
+  const double roll = std::atan2(R(2, 1), R(2, 2));
+  const double pitch = std::asin(std::clamp(-R(2, 0), -1.0, 1.0));
+  const double yaw = std::atan2(R(1, 0), R(0, 0));
+  return {roll, pitch, yaw};
+}
+
+Matrix3d rot_of_rpy(const Vector3d& rpy) {
+  return (Eigen::AngleAxisd(rpy.z(), Vector3d::UnitZ()) * Eigen::AngleAxisd(rpy.y(), Vector3d::UnitY()) *
+          Eigen::AngleAxisd(rpy.x(), Vector3d::UnitX()))
+      .toRotationMatrix();
+}
+
+}  // namespace
+
+const char* expert_phase_name(ExpertPhase phase) {
+  switch (phase) {
+    case ExpertPhase::kRise: return "rise";
+    case ExpertPhase::kTransit: return "transit";
+    case ExpertPhase::kTurn: return "turn";
+    case ExpertPhase::kPregrasp: return "pregrasp";
+    case ExpertPhase::kApproach: return "approach";
+    case ExpertPhase::kClose: return "close";
+    case ExpertPhase::kLift: return "lift";
+    case ExpertPhase::kCarry: return "carry";
+    case ExpertPhase::kLower: return "lower";
+    case ExpertPhase::kRelease: return "release";
+    case ExpertPhase::kRetreat: return "retreat";
+    case ExpertPhase::kRetreatUp: return "retreat_up";
+    case ExpertPhase::kDone: return "done";
+  }
+  return "?";
+}
+
+ExpertGrasp expert_grasp_for(const mjModel* m, const TabletopIndices& idx, const std::string& affordance) {
+  const auto it = idx.grasp_sites.find(affordance);
+  if (it == idx.grasp_sites.end()) {
+    std::string known;
+    for (const auto& [name, s] : idx.grasp_sites) known += (known.empty() ? "" : ", ") + name;
+    throw std::invalid_argument("unknown grasp affordance '" + affordance + "' (known: " + known + ")");
+  }
+  const int s = it->second;
+  ExpertGrasp g;
+  const Eigen::Quaterniond q(m->site_quat[4 * s], m->site_quat[4 * s + 1], m->site_quat[4 * s + 2],
+                             m->site_quat[4 * s + 3]);
+  g.T_object_grasp.linear() = q.toRotationMatrix();
+  g.T_object_grasp.translation() = Vector3d(m->site_pos[3 * s], m->site_pos[3 * s + 1], m->site_pos[3 * s + 2]);
+  const Vector3d approach = g.T_object_grasp.linear().col(2), p = g.T_object_grasp.translation();
+  const bool top_down = approach.z() > 0.7;
+  const bool handle = affordance.find("handle") != std::string::npos;
+  const Vector3d radial = Vector3d(p.x(), p.y(), 0);
+  auto perp = [&](Vector3d c) {  // c made perpendicular to the approach, unit; zero if degenerate
+    c -= c.dot(approach) * approach;
+    return c.norm() > 1e-6 ? Vector3d(c.normalized()) : Vector3d::Zero();
+  };
+  if (top_down) {
+    if (radial.norm() < 0.01) {  // on the axis (cap): any closing direction
+      g.closing_axis_object = Vector3d::Zero();
+      g.depth_m = kCapDepth;
+    } else if (handle) {  // across the tube, which runs radially
+      g.closing_axis_object = perp(Vector3d::UnitZ().cross(radial));
+      g.depth_m = kTopHandleDepth;
+    } else {  // rim: across the wall
+      g.closing_axis_object = perp(radial);
+      g.depth_m = kRimDepth;
+    }
+  } else {  // from the side: across the vertical handle tube or the body
+    g.closing_axis_object = perp(Vector3d::UnitZ().cross(approach));
+    g.depth_m = handle ? kSideHandleDepth : kBodyDepth;
+  }
+  return g;
+}
+
+ScriptedExpert::ScriptedExpert(const mjModel* m, const TabletopIndices& idx, const ExpertGrasp& grasp,
+                               const Eigen::Vector3d& p_world_place, ExpertConfig config)
+    : m_(m), idx_(idx), grasp_(grasp), p_world_place_(p_world_place), cfg_(config) {
+  if (!m_) throw std::invalid_argument("ScriptedExpert: null mjModel");
+  if (!p_world_place_.allFinite()) throw std::invalid_argument("ScriptedExpert: non-finite place point");
+  if (std::abs(grasp_.T_object_grasp.linear().determinant() - 1.0) > 1e-6)
+    throw std::invalid_argument("ScriptedExpert: T_object_grasp is not a rotation");
+  if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2)
+    throw std::invalid_argument("ScriptedExpert: step limits must be in (0, 0.05] m and (0, 0.2] rad");
+  const int c = idx_.object_center_site;
+  if (m_->site_bodyid[c] != idx_.object_body)
+    throw std::invalid_argument("ScriptedExpert: object_center is not on the object body");
+  p_object_centre_ = Vector3d(m_->site_pos[3 * c], m_->site_pos[3 * c + 1], m_->site_pos[3 * c + 2]);
+  double top = -1e9, bottom = 1e9;
+  for (int g : idx_.object_collision_geoms) {
+    const double z = m_->geom_pos[3 * g + 2];
+    const Eigen::Quaterniond q(m_->geom_quat[4 * g], m_->geom_quat[4 * g + 1], m_->geom_quat[4 * g + 2],
+                               m_->geom_quat[4 * g + 3]);
+    const Matrix3d R = q.toRotationMatrix();
+    const mjtNum* s = m_->geom_size + 3 * g;
+    double h;
+    if (m_->geom_type[g] == mjGEOM_BOX)
+      h = std::abs(R(2, 0)) * s[0] + std::abs(R(2, 1)) * s[1] + std::abs(R(2, 2)) * s[2];
+    else if (m_->geom_type[g] == mjGEOM_CAPSULE)
+      h = std::abs(R(2, 2)) * s[1] + s[0];
+    else
+      h = m_->geom_rbound[g];
+    top = std::max(top, z + h);
+    bottom = std::min(bottom, z - h);
+  }
+  object_top_z_ = top;
+  object_bottom_z_ = bottom;
+  reset();
+}
+
+void ScriptedExpert::reset() {
+  phase_ = ExpertPhase::kRise;
+  started_ = false;
+  steps_ = 0;
+  phase_steps_ = 0;
+  have_R_grasp_ = false;
+  gripper_ = 1.0;
+}
+
+void ScriptedExpert::enter(ExpertPhase p) {
+  phase_ = p;
+  phase_steps_ = 0;
+}
+
+Isometry3d ScriptedExpert::object_pose(const mjData* d) const {
+  const int b = idx_.object_body;
+  Isometry3d T = Isometry3d::Identity();
+  Matrix3d R;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) R(r, k) = d->xmat[9 * b + 3 * r + k];
+  T.linear() = R;
+  T.translation() = Vector3d(d->xpos[3 * b], d->xpos[3 * b + 1], d->xpos[3 * b + 2]);
+  return T;
+}
+
+Vector3d ScriptedExpert::object_centre_world(const mjData* d) const { return object_pose(d) * p_object_centre_; }
+
+bool ScriptedExpert::object_touches_table(const mjData* d) const {
+  for (int i = 0; i < d->ncon; ++i) {
+    const int b1 = m_->geom_bodyid[d->contact[i].geom1], b2 = m_->geom_bodyid[d->contact[i].geom2];
+    if ((b1 == idx_.object_body && b2 == idx_.table_body) || (b2 == idx_.object_body && b1 == idx_.table_body))
+      return true;
+  }
+  return false;
+}
+
+Matrix3d ScriptedExpert::grasp_rotation(const Isometry3d& T_world_grasp) const {
+  const Vector3d z = -T_world_grasp.linear().col(2);
+  const Vector3d y_ref = have_R_grasp_ ? Vector3d(R_grasp_.col(1)) : Vector3d(T_world_tcpCmd_.linear().col(1));
+  Vector3d y;
+  if (grasp_.closing_axis_object.squaredNorm() > 0) {
+    // The object frame's closing axis in the world (T_world_grasp = T_world_object * T_object_grasp).
+    const Matrix3d R_world_object = T_world_grasp.linear() * grasp_.T_object_grasp.linear().transpose();
+    y = R_world_object * grasp_.closing_axis_object;
+  } else {
+    y = y_ref;
+  }
+  y -= y.dot(z) * z;
+  if (y.norm() < 1e-6) y = z.unitOrthogonal();
+  y.normalize();
+  if (y.dot(y_ref) < 0) y = -y;
+  Matrix3d R;
+  R.col(0) = y.cross(z);
+  R.col(1) = y;
+  R.col(2) = z;
+  return R;
+}
+
+bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal, double step_m, Action& a) {
+  Vector3d dp = p_goal - T_world_tcpCmd_.translation();
+  const double n = dp.norm();
+  const double step = std::min(step_m, cfg_.max_step_m);
+  if (n > step) dp *= step / n;
+  Eigen::AngleAxisd err(R_goal * T_world_tcpCmd_.linear().transpose());
+  double angle = err.angle();
+  if (angle > kPi) angle -= 2 * kPi;
+  const double step_angle = std::clamp(angle, -cfg_.max_rot_rad, cfg_.max_rot_rad);
+  const Vector3d rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+  for (int i = 0; i < 3; ++i) {
+    a[i] = dp[i];
+    a[3 + i] = rpy[i];
+  }
+  T_world_tcpCmd_.translation() += dp;
+  T_world_tcpCmd_.linear() = rot_of_rpy(rpy) * T_world_tcpCmd_.linear();
+  return n - dp.norm() <= cfg_.reached_m && std::abs(angle - step_angle) <= cfg_.reached_rad;
+}
+
+bool ScriptedExpert::robot_touches_table(const mjData* d) const {
+  for (int i = 0; i < d->ncon; ++i) {
+    const int b1 = m_->geom_bodyid[d->contact[i].geom1], b2 = m_->geom_bodyid[d->contact[i].geom2];
+    const int other = b1 == idx_.table_body ? b2 : b2 == idx_.table_body ? b1 : -1;
+    if (other > 0 && other != idx_.object_body && other != idx_.table_body) return true;
+  }
+  return false;
+}
+
+void ScriptedExpert::plan_side_tilt(const mjData* d) {
+  // Rehearse the grasp on a copy of the state with the real controller, for each tilt direction in
+  // turn; keep the first whose rehearsal lifts the object with both pads on it, no robot-table
+  // contact and no re-anchored (unreachable) target; else the best-scoring one.
+  static constexpr double kTiltDeg[] = {90, 45, 135, 0, -45, -90, 180};
+  mjData* s = mj_makeData(m_);
+  double best_tilt = cfg_.side_tilt_rad, best_score = -1e18;
+  for (double deg : kTiltDeg) {
+    mj_copyData(s, m_, d);
+    CartesianController ctrl(m_, s);
+    ScriptedExpert sim(*this);
+    sim.rehearsal_ = true;
+    sim.cfg_.side_tilt_rad = deg * kPi / 180;
+    sim.reset();
+    const double rest_z = object_pose(d).translation().z();
+    int bad = 0;
+    bool lifted = false;
+    for (int k = 0; k < cfg_.rehearsal_steps && !lifted; ++k) {
+      const StepResult r = ctrl.step(sim.act(s));
+      bad += r.target_reanchored ? 1 : 0;
+      bad += robot_touches_table(s) ? 10 : 0;
+      if (sim.phase() == ExpertPhase::kCarry) {
+        lifted = object_pose(s).translation().z() - rest_z > 0.05;
+        break;
+      }
+    }
+    const double score = (lifted ? 1e6 : 0) - bad;
+    if (score > best_score) {
+      best_score = score;
+      best_tilt = sim.cfg_.side_tilt_rad;
+    }
+    if (lifted && bad == 0) break;
+  }
+  mj_deleteData(s);
+  cfg_.side_tilt_rad = best_tilt;
+}
+
+Action ScriptedExpert::act(const mjData* d) {
+  const Isometry3d T_meas = site_pose(d, idx_.robot.tcp_site);
+  if (!started_) {
+    if (!rehearsal_ && cfg_.rehearse_side_grasps &&
+        std::abs((object_pose(d) * grasp_.T_object_grasp).linear()(2, 2)) < kSideToolZ)
+      plan_side_tilt(d);
+    T_world_tcpCmd_ = T_meas;
+    started_ = true;
+  } else {
+    const double dp = (T_meas.translation() - T_world_tcpCmd_.translation()).norm();
+    const double dr = Eigen::AngleAxisd(T_meas.linear() * T_world_tcpCmd_.linear().transpose()).angle();
+    if (dp > cfg_.resync_m || dr > cfg_.resync_rad) T_world_tcpCmd_ = T_meas;
+  }
+  const Isometry3d T_world_object = object_pose(d);
+  const Isometry3d T_world_grasp = T_world_object * grasp_.T_object_grasp;
+  const Vector3d approach = T_world_grasp.linear().col(2);
+  const bool side = std::abs(approach.z()) < kSideToolZ;
+  const Vector3d p_tcp_grasp = T_world_grasp.translation() - grasp_.depth_m * approach;
+  // Side grasps come in diagonally from above-out (pregrasp_side_m along the approach, as much up):
+  // straight out along an approach that faces the robot would fold the arm near its base.
+  const Vector3d p_pre = side ? Vector3d(p_tcp_grasp + cfg_.pregrasp_side_m * (approach + Vector3d::UnitZ()))
+                              : Vector3d(p_tcp_grasp + cfg_.pregrasp_m * approach);
+  // Transit height: the tool clears the object's top. Side grasps need less: the tilted gripper
+  // hangs at most ~2 cm below the tcp, and descending to the pre-grasp its open pads straddle the
+  // part; a lower transit keeps the horizontal tool within the UR3's reach.
+  const double z_safe = T_world_object.translation().z() + object_top_z_ +
+                        (side ? cfg_.side_clearance_m : cfg_.clearance_m);
+  const Matrix3d& R_cmd = T_world_tcpCmd_.linear();
+  const Vector3d p_cmd = T_world_tcpCmd_.translation();
+
+  Action a{0, 0, 0, 0, 0, 0, gripper_};
+  auto run = [&](const Vector3d& p, const Matrix3d& R, double step) { return move_towards(p, R, step, a); };
+  bool reached = false;
+  switch (phase_) {
+    case ExpertPhase::kRise:
+      if (p_cmd.z() >= z_safe - 1e-6) {
+        enter(ExpertPhase::kTransit);
+      } else {
+        reached = run(Vector3d(p_cmd.x(), p_cmd.y(), z_safe), R_cmd, cfg_.max_step_m);
+        if (reached) enter(ExpertPhase::kTransit);
+        break;
+      }
+      [[fallthrough]];
+    case ExpertPhase::kTransit: {
+      const Matrix3d R = grasp_rotation(T_world_grasp);
+      R_grasp_ = R;
+      have_R_grasp_ = true;
+      const Vector3d p_goal(p_pre.x(), p_pre.y(), std::max(z_safe, p_pre.z()));
+      if (std::abs(R.col(2).z()) < kSideToolZ) {
+        // Side grasp: tilt the tool first towards the horizontal direction 90 deg counter-clockwise
+        // from the radial one (base -> tcp), which keeps the UR3's wrist ABOVE the tool (tilting
+        // straight towards an outward direction can fold the wrist under it, into the table), then
+        // turn it about the world z axis (phase turn).
+        const double radial = std::atan2(p_cmd.y(), p_cmd.x());
+        const double target = std::atan2(R(1, 2), R(0, 2));
+        const double delta = std::remainder(target - (radial + cfg_.side_tilt_rad), 2 * kPi);
+        const Matrix3d R_tilt = Eigen::AngleAxisd(-delta, Vector3d::UnitZ()).toRotationMatrix() * R;
+        reached = run(p_goal, R_tilt, cfg_.max_step_m);
+        if (reached) enter(ExpertPhase::kTurn);
+      } else {
+        reached = run(p_goal, R, cfg_.max_step_m);
+        if (reached) enter(ExpertPhase::kPregrasp);
+      }
+      break;
+    }
+    case ExpertPhase::kTurn: {
+      R_grasp_ = grasp_rotation(T_world_grasp);
+      reached = run(Vector3d(p_pre.x(), p_pre.y(), std::max(z_safe, p_pre.z())), R_grasp_, cfg_.max_step_m);
+      if (reached) enter(ExpertPhase::kPregrasp);
+      break;
+    }
+    case ExpertPhase::kPregrasp: {
+      R_grasp_ = grasp_rotation(T_world_grasp);
+      reached = run(p_pre, R_grasp_, cfg_.max_step_m);
+      if (reached) enter(ExpertPhase::kApproach);
+      break;
+    }
+    case ExpertPhase::kApproach: {
+      R_grasp_ = grasp_rotation(T_world_grasp);
+      const double dist = (p_tcp_grasp - p_cmd).norm();
+      reached = run(p_tcp_grasp, R_grasp_, dist < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
+      if (reached && ++phase_steps_ > cfg_.settle_steps) enter(ExpertPhase::kClose);
+      break;
+    }
+    case ExpertPhase::kClose:
+      gripper_ = 0.0;
+      a[6] = gripper_;
+      if (++phase_steps_ >= cfg_.close_steps) {
+        p_goal_ = p_cmd + Vector3d(0, 0, cfg_.lift_m);
+        enter(ExpertPhase::kLift);
+      }
+      break;
+    case ExpertPhase::kLift:
+      reached = run(p_goal_, R_cmd, 0.5 * cfg_.max_step_m);
+      if (reached) {
+        // Side grasps and long levers (saucepan handle): carry the grasp configuration turned about
+        // the robot's base axis by the angle between the object centre and the place point (as a
+        // joint-1 turn would), so the arm keeps the posture that reached the grasp instead of
+        // folding near its base or overreaching.
+        R_carry_ = T_world_tcpCmd_.linear();
+        const Vector3d c = object_centre_world(d);
+        const double lever = (c - T_meas.translation()).head<2>().norm();
+        if (side || lever > cfg_.long_lever_m) {
+          const double phi = std::remainder(
+              std::atan2(p_world_place_.y(), p_world_place_.x()) - std::atan2(c.y(), c.x()), 2 * kPi);
+          R_carry_ = Eigen::AngleAxisd(phi, Vector3d::UnitZ()).toRotationMatrix() * R_carry_;
+        }
+        enter(ExpertPhase::kCarry);
+      }
+      break;
+    case ExpertPhase::kCarry:
+    case ExpertPhase::kLower: {
+      // Keep the measured object centre over the place point: offset the tcp by the centre's
+      // current horizontal offset from the measured tcp.
+      const Vector3d offset = object_centre_world(d) - T_meas.translation();
+      Vector3d goal(p_world_place_.x() - offset.x(), p_world_place_.y() - offset.y(), p_cmd.z());
+      if (phase_ == ExpertPhase::kCarry) {
+        const double dxy = (goal - p_cmd).head<2>().norm();
+        reached = run(goal, R_carry_, dxy < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
+        if (reached) enter(ExpertPhase::kLower);
+        break;
+      }
+      // Lower: the object's bottom down to place_clearance above the table top.
+      const double bottom_z = T_world_object.translation().z() + object_bottom_z_;
+      const double above = bottom_z - (kTableTopZ + cfg_.place_clearance_m);
+      goal.z() = p_cmd.z() - above;
+      if (object_touches_table(d) || above <= 1e-3) {
+        enter(ExpertPhase::kRelease);
+        a = Action{0, 0, 0, 0, 0, 0, gripper_};
+        break;
+      }
+      run(goal, R_cmd, above < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
+      break;
+    }
+    case ExpertPhase::kRelease:
+      gripper_ = 1.0;
+      a[6] = gripper_;
+      if (++phase_steps_ >= cfg_.open_steps) {
+        // Back out the way the gripper came: along the approach (tool -z), and up for side grasps.
+        p_goal_ = side ? Vector3d(p_cmd + cfg_.pregrasp_side_m * (Vector3d::UnitZ() - R_cmd.col(2)))
+                       : Vector3d(p_cmd - cfg_.retreat_m * R_cmd.col(2));
+        enter(ExpertPhase::kRetreat);
+      }
+      break;
+    case ExpertPhase::kRetreat:
+      reached = run(p_goal_, R_cmd, 0.5 * cfg_.max_step_m);
+      if (reached) {
+        p_goal_ = T_world_tcpCmd_.translation() + Vector3d(0, 0, cfg_.retreat_up_m);
+        enter(ExpertPhase::kRetreatUp);
+      }
+      break;
+    case ExpertPhase::kRetreatUp:
+      reached = run(p_goal_, R_cmd, cfg_.max_step_m);
+      if (reached) enter(ExpertPhase::kDone);
+      break;
+    case ExpertPhase::kDone:
+      break;
+  }
+  a[6] = gripper_;
+  ++steps_;
+  return a;
+}
+
+}  // namespace spacevla::sim_backend
