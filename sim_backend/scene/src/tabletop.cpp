@@ -222,6 +222,9 @@ std::string tabletop_mjcf(const TabletopSpec& spec) {
   x << "  <compiler angle=\"radian\"/>\n";
   x << "  <option timestep=\"0.002\" integrator=\"implicit\" cone=\"elliptic\" impratio=\"10\" "
        "noslip_iterations=\"5\" gravity=\"0 0 -9.81\"/>\n";
+  // MuJoCo 2.2 preallocates 100 contacts by default; a vessel resting on the table alone makes 64,
+  // and dropped contacts let objects tip over untouched. Room for a grasp of the pot with margin.
+  x << "  <size nconmax=\"1000\" njmax=\"4000\"/>\n";
   x << "  <visual><headlight ambient=\"0.3 0.3 0.3\" diffuse=\"0.4 0.4 0.4\" specular=\"0.1 0.1 0.1\"/>"
        "<quality shadowsize=\"2048\"/></visual>\n";
   x << "  <include file=\"../robots/ur3_robot.xml\"/>\n";
