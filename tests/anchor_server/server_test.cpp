@@ -683,16 +683,24 @@ TEST_F(ServerTest, WatchAnchorsUnknownSceneIsNotFound) {
   EXPECT_STATUS(reader->Finish(), StatusCode::NOT_FOUND, "scene_id");
 }
 
+// Opens a WatchAnchors stream on `scene_id` and reads its first event into `first` (type
+// TYPE_UNSPECIFIED when the stream ended at once).
+std::unique_ptr<grpc::ClientReader<v1::AnchorEvent>> watch(v1::AnchorService::Stub& stub, grpc::ClientContext* ctx,
+                                                           const std::string& scene_id, v1::AnchorEvent* first) {
+  v1::WatchAnchorsRequest req;
+  req.set_scene_id(scene_id);
+  auto reader = stub.WatchAnchors(ctx, req);
+  if (!reader->Read(first)) first->Clear();
+  return reader;
+}
+
 TEST_F(ServerTest, WatchAnchorsEndsWithNotFoundWhenTheSceneIsDeleted) {
   ASSERT_TRUE(h().create_standard_scene("s"));
   v1::Anchor a;
   ASSERT_TRUE(h().grasp_on_handle("s", &a).ok());
   Ctx ctx(30);
-  v1::WatchAnchorsRequest req;
-  req.set_scene_id("s");
-  auto reader = h().stub().WatchAnchors(&ctx, req);
   v1::AnchorEvent e;
-  ASSERT_TRUE(reader->Read(&e));
+  auto reader = watch(h().stub(), &ctx, "s", &e);
   ASSERT_EQ(e.type(), v1::AnchorEvent::SNAPSHOT);
   {
     Ctx del_ctx;
@@ -758,11 +766,8 @@ TEST_F(ServerTest, ServerShutdownEndsOpenStreams) {
   v1::Anchor a;
   ASSERT_TRUE(h().grasp_on_handle("s", &a).ok());
   Ctx ctx(30);
-  v1::WatchAnchorsRequest req;
-  req.set_scene_id("s");
-  auto reader = h().stub().WatchAnchors(&ctx, req);
   v1::AnchorEvent e;
-  ASSERT_TRUE(reader->Read(&e));
+  auto reader = watch(h().stub(), &ctx, "s", &e);
   ASSERT_EQ(e.type(), v1::AnchorEvent::SNAPSHOT);
   std::thread stopper([&] { h().server().Shutdown(); });
   while (reader->Read(&e)) {
