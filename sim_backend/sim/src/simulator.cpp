@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "spacevla/projection/asset_catalog.hpp"
+#include "spacevla/sim_backend/task_input.hpp"
 
 namespace spacevla::sim_backend {
 
@@ -20,6 +21,8 @@ const Eigen::Vector3d kLookAt(0.5 * (kReachRegion.x_min + kReachRegion.x_max),
 // Where place spots are drawn (world frame, on the table, reachable), and how far from the object.
 constexpr PlanarRegion kPlaceRegion = {0.22, 0.38, -0.20, 0.20};
 constexpr double kMinPlaceDistance_m = 0.15;
+// Affordance points closer than this to the object axis are reachable at any object yaw.
+constexpr double kAnyYawRadius_m = 0.10;
 // Hand-held jitter: an AR(1) random walk per axis (offset <- decay * offset + noise).
 constexpr double kJitterDecay = 0.8;
 constexpr double kJitterStep_m = 0.002;
@@ -46,8 +49,6 @@ std::vector<std::array<double, 6>> read_camera_path(const std::string& path) {
   if (poses.empty()) throw std::invalid_argument("camera_path_file '" + path + "': no camera poses");
   return poses;
 }
-
-bool contains(const std::vector<int>& ids, int id) { return std::find(ids.begin(), ids.end(), id) != ids.end(); }
 
 }  // namespace
 
@@ -76,15 +77,10 @@ CameraMotion parse_camera_motion(const std::string& name) {
 Simulator::Simulator(SimOptions options) : options_(std::move(options)) {}
 Simulator::~Simulator() = default;
 
-const SimObservation& Simulator::reset(const EpisodeConfig& config) {
-  if (config.width < 16 || config.width > 4096 || config.height < 16 || config.height > 4096) {
-    throw std::invalid_argument("image size " + std::to_string(config.width) + "x" + std::to_string(config.height) +
-                                " is outside [16, 4096]");
-  }
+EpisodeInfo plan_episode(const EpisodeConfig& config, const SimOptions& options) {
   std::mt19937_64 rng(config.seed);
   auto uniform = [&rng](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng); };
 
-  // What the episode is about: object, affordance, poses — all from the seed unless given.
   EpisodeInfo episode;
   episode.seed = config.seed;
   episode.object = config.object.empty()
@@ -93,7 +89,7 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
   if (std::find(kTabletopObjects.begin(), kTabletopObjects.end(), episode.object) == kTabletopObjects.end()) {
     throw std::invalid_argument("object: '" + episode.object + "' is not mug, pot, thermos or saucepan");
   }
-  const pj::AssetCatalog catalog(options_.assets_dir);
+  const pj::AssetCatalog catalog(options.assets_dir);
   const pj::ObjectAsset& asset = catalog.object(episode.object);
   if (config.affordance.empty()) {
     episode.affordance = asset.grasps[std::uniform_int_distribution<size_t>(0, asset.grasps.size() - 1)(rng)].name;
@@ -111,21 +107,49 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
                                 known + ")");
   }
   TabletopSpec& spec = episode.spec;
-  spec.assets_dir = options_.assets_dir;
+  spec.assets_dir = options.assets_dir;
   spec.object = episode.object;
   spec.x = uniform(kReachRegion.x_min + 0.02, kReachRegion.x_max - 0.02);
   spec.y = uniform(kReachRegion.y_min + 0.02, kReachRegion.y_max - 0.02);
-  const bool side_grasp = grasp->approach_object.head<2>().norm() >= 0.7;
-  spec.yaw = side_grasp ? reachable_yaw(spec, episode.affordance, spec.x, spec.y, rng() % 2 ? +1 : -1)
-                        : uniform(-M_PI, M_PI);
+  // Side grasps, and points far off the axis (the saucepan's long handle), reach only from some
+  // yaws (tabletop.hpp); rims and the cap from any.
+  const bool needs_yaw = grasp->approach_object.head<2>().norm() >= 0.7 ||
+                         grasp->p_object.head<2>().norm() > kAnyYawRadius_m;
+  const int side = rng() % 2 ? +1 : -1;
+  // A yaw can swing the saucepan's handle off the table near the region's edge: draw again (the
+  // yaw; or, when the affordance dictates the yaw, the position).
+  for (int attempt = 0;; ++attempt) {
+    spec.yaw = needs_yaw ? reachable_yaw(spec, episode.affordance, spec.x, spec.y, side) : uniform(-M_PI, M_PI);
+    try {
+      tabletop_mjcf(spec);
+      break;
+    } catch (const std::invalid_argument&) {
+      if (attempt >= 100) throw;
+      if (needs_yaw) {
+        spec.x = uniform(kReachRegion.x_min + 0.02, kReachRegion.x_max - 0.02);
+        spec.y = uniform(kReachRegion.y_min + 0.02, kReachRegion.y_max - 0.02);
+      }
+    }
+  }
   Eigen::Vector2d place(uniform(kPlaceRegion.x_min, kPlaceRegion.x_max), uniform(kPlaceRegion.y_min, kPlaceRegion.y_max));
   for (int tries = 0; tries < 1000 && (place - Eigen::Vector2d(spec.x, spec.y)).norm() < kMinPlaceDistance_m; ++tries) {
     place = Eigen::Vector2d(uniform(kPlaceRegion.x_min, kPlaceRegion.x_max), uniform(kPlaceRegion.y_min, kPlaceRegion.y_max));
   }
   episode.anchors.p_object_grasp = grasp->p_object;
-  episode.anchors.grasp_radius_m = options_.grasp_radius_m;
+  episode.anchors.grasp_radius_m = options.grasp_radius_m;
   episode.anchors.p_world_place = Eigen::Vector3d(place.x(), place.y(), kTableTopZ);
-  episode.anchors.place_radius_m = options_.place_radius_m;
+  episode.anchors.place_radius_m = options.place_radius_m;
+  return episode;
+}
+
+const SimObservation& Simulator::reset(const EpisodeConfig& config) {
+  if (config.width < 16 || config.width > 4096 || config.height < 16 || config.height > 4096) {
+    throw std::invalid_argument("image size " + std::to_string(config.width) + "x" + std::to_string(config.height) +
+                                " is outside [16, 4096]");
+  }
+  // What the episode is about: object, affordance, poses — all from the seed unless given.
+  EpisodeInfo episode = plan_episode(config, options_);
+  const TabletopSpec& spec = episode.spec;
   std::vector<std::array<double, 6>> camera_path;
   if (config.camera_motion == CameraMotion::kScripted) camera_path = read_camera_path(config.camera_path_file);
 
@@ -198,37 +222,7 @@ void Simulator::observe() {
   SimObservation& obs = observation_;
   obs.time_s = d->time;
 
-  // Privileged state for the task rules.
-  TaskStepInput in;
-  in.time_s = d->time;
-  const int body = indices_.object_body;
-  in.T_world_object = pj::make_pose(Eigen::Vector3d(d->xpos[3 * body], d->xpos[3 * body + 1], d->xpos[3 * body + 2]),
-                                    Eigen::Quaterniond(d->xquat[4 * body], d->xquat[4 * body + 1],
-                                                       d->xquat[4 * body + 2], d->xquat[4 * body + 3]));
-  in.p_object_centre = in.T_world_object.inverse() * site_pose(d, indices_.object_center_site).translation();
-  in.v_world_object = Eigen::Vector3d(d->qvel[indices_.object_dof], d->qvel[indices_.object_dof + 1],
-                                      d->qvel[indices_.object_dof + 2]);  // free joint: world linear velocity
-  Eigen::Vector3d pad_points[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
-  int pad_counts[2] = {0, 0};
-  for (int i = 0; i < d->ncon; ++i) {
-    const mjContact& c = d->contact[i];
-    const bool object1 = contains(indices_.object_collision_geoms, c.geom1);
-    const bool object2 = contains(indices_.object_collision_geoms, c.geom2);
-    if (!object1 && !object2) continue;
-    const int other = object1 ? c.geom2 : c.geom1;
-    for (int pad = 0; pad < 2; ++pad) {
-      if (other == indices_.robot.pad_geom[pad]) {
-        pad_points[pad] += Eigen::Vector3d(c.pos[0], c.pos[1], c.pos[2]);
-        ++pad_counts[pad];
-      }
-    }
-    if (contains(indices_.table_collision_geoms, other)) in.object_on_table = true;
-  }
-  in.left_pad_contact = pad_counts[0] > 0;
-  in.right_pad_contact = pad_counts[1] > 0;
-  if (in.left_pad_contact && in.right_pad_contact) {
-    in.p_world_pad_contacts = 0.5 * (pad_points[0] / pad_counts[0] + pad_points[1] / pad_counts[1]);
-  }
+  const TaskStepInput in = task_step_input(m, d, indices_);
   obs.events = monitor_.update(in);
   obs.T_world_object = in.T_world_object;
 

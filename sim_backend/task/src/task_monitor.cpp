@@ -19,10 +19,10 @@ const TaskEvents& TaskMonitor::update(const TaskStepInput& in) {
   const bool both_pads = in.left_pad_contact && in.right_pad_contact;
   const Eigen::Vector3d p_world_centre = in.T_world_object * in.p_object_centre;
 
-  // The grasp point: where the pads first close on the object, remembered in the object's frame.
+  // The grasp point when the pads first close on the object, remembered in the object's frame.
   if (both_pads && !touched_) {
     touched_ = true;
-    const Eigen::Vector3d p_object = in.T_world_object.inverse() * in.p_world_pad_contacts;
+    const Eigen::Vector3d p_object = in.T_world_object.inverse() * in.p_world_grasp_point;
     e.grasp_distance_m = (p_object - anchors_.p_object_grasp).norm();
   }
 

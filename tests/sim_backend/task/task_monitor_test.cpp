@@ -20,7 +20,7 @@ class Episode {
   }
   // Advances `seconds` with the object at `position`, pads touching or not.
   const TaskEvents& hold(double seconds, const Vector3d& position, bool pads, bool on_table,
-                         const Vector3d& pad_midpoint_world = Vector3d::Zero(), const Vector3d& velocity = Vector3d::Zero()) {
+                         const Vector3d& grasp_point_world = Vector3d::Zero(), const Vector3d& velocity = Vector3d::Zero()) {
     const int steps = static_cast<int>(seconds / 0.1 + 0.5);
     for (int i = 0; i < steps; ++i) {
       t_ += 0.1;
@@ -30,7 +30,7 @@ class Episode {
       in.p_object_centre = Vector3d(0, 0, 0.05);
       in.v_world_object = velocity;
       in.left_pad_contact = in.right_pad_contact = pads;
-      in.p_world_pad_contacts = pad_midpoint_world;
+      in.p_world_grasp_point = grasp_point_world;
       in.object_on_table = on_table;
       last_ = monitor_.update(in);
       if (last_.grasp_done_now) ++grasp_done_edges_;

@@ -88,6 +88,13 @@ struct EpisodeInfo {
   Eigen::Isometry3d T_object_grasp = Eigen::Isometry3d::Identity();  // grasp site: z = approach
 };
 
+// The episode a config describes, without building it: deterministic per seed (object, affordance,
+// object pose — yaw from reachable_yaw() for side grasps and far-out points, else uniform, redrawn
+// while a footprint would leave the table — place spot at least 15 cm from the object). Throws
+// std::invalid_argument for an unknown object or affordance. Simulator::reset() uses it; so can
+// anything that wants the same episode distribution without rendering (the expert's test).
+EpisodeInfo plan_episode(const EpisodeConfig& config, const SimOptions& options = {});
+
 class Simulator {
  public:
   explicit Simulator(SimOptions options = {});

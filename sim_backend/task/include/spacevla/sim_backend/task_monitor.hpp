@@ -3,8 +3,12 @@
 // never touches mjData, so the rules are tested on their own.
 //
 // Rules (defaults in TaskRules):
-//   grasp point   where both pads first touch the object: the midpoint of the pad contacts, kept in
-//                 the OBJECT frame (the object moves afterwards).
+//   grasp point   where both pads first touch the object, the point where the gripper's centre line
+//                 enters the object's surface (the caller computes it: task_input.hpp), kept in the
+//                 OBJECT frame (the object moves afterwards). Not the pads' midpoint itself: a pinch
+//                 across a thermos body puts that on the body axis, a radius away from any surface
+//                 anchor a user could click, while the entry point is the surface patch between the
+//                 fingers, the one the user marked.
 //   grasped       both pads touch the object and it is lifted >= lift_height_m above its rest height.
 //   grasp done    grasped continuously for grasp_stable_s. The grasp anchor is retired then (paper
 //                 §3.1), whether or not the grasp was in the green region.
@@ -48,7 +52,7 @@ struct TaskStepInput {
   Eigen::Vector3d v_world_object = Eigen::Vector3d::Zero();  // linear velocity, m/s
   bool left_pad_contact = false;
   bool right_pad_contact = false;
-  Eigen::Vector3d p_world_pad_contacts = Eigen::Vector3d::Zero();  // midpoint, valid when both touch
+  Eigen::Vector3d p_world_grasp_point = Eigen::Vector3d::Zero();  // valid when both pads touch
   bool object_on_table = false;                              // object touches the table
 };
 
