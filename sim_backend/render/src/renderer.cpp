@@ -195,6 +195,9 @@ Renderer::Renderer(mjModel* model, const RendererOptions& options) : impl_(std::
   if (options.shadow_map_size > 0) model->vis.quality.shadowsize = options.shadow_map_size;
 
   mjv_defaultOption(&s.option);
+  if (!options.show_sites) {
+    for (int g = 0; g < mjNGROUP; ++g) s.option.sitegroup[g] = 0;
+  }
   mjv_defaultCamera(&s.view);
   mjv_defaultScene(&s.scene);
   mjv_makeScene(model, &s.scene, std::max(1000, 2 * model->ngeom + 200));

@@ -45,6 +45,7 @@ constexpr const char* kSceneXml = R"(
     <geom name="floor" type="plane" size="3 3 0.1" rgba="0.6 0.6 0.6 1"/>
     <body name="box" pos="0.3 0 0.1">
       <geom name="box" type="box" size="0.1 0.1 0.1" material="red"/>
+      <site name="tag" pos="0 0 0.13" size="0.03" rgba="0 0 1 1"/>
     </body>
     <body name="marker" pos="-0.2 0.15 0.25">
       <geom name="marker" type="sphere" size="0.01" material="glow" contype="0" conaffinity="0"/>
@@ -171,6 +172,27 @@ TEST_F(RendererTest, DefaultBackendRendersTheBoxColour) {
   // Top-left origin: the floor is in the lower part of the image, the black background above the horizon.
   const cv::Vec3b top = f.rgb(2, 112), bottom = f.rgb(221, 112);
   EXPECT_LT(top[0] + top[1] + top[2], bottom[0] + bottom[1] + bottom[2]) << "image looks upside down";
+}
+
+// Sites are code markers: hidden unless asked for (a policy must not see the grasp sites).
+TEST_F(RendererTest, SitesAreHiddenUnlessAskedFor) {
+  const RenderCamera cam = RenderCamera::free_camera(
+      projection::look_at(Vector3d(1.3, -0.4, 0.9), Vector3d(0.1, 0, 0.1)), 45.0);
+  const Vector3d tag = kBoxCentre + Vector3d(0, 0, 0.13);
+  auto tag_pixel = [&](bool show_sites) {
+    RendererOptions options;
+    options.show_sites = show_sites;
+    Renderer renderer(scene_.model.get(), options);
+    const Frame f = renderer.render(scene_.data.get(), cam);
+    Vector2d uv;
+    EXPECT_TRUE(renderer.camera_model(scene_.data.get(), cam).project_world(tag, &uv));
+    return f.rgb(static_cast<int>(std::lround(uv.y())), static_cast<int>(std::lround(uv.x())));
+  };
+  const cv::Vec3b shown = tag_pixel(true), hidden = tag_pixel(false);
+  EXPECT_TRUE(shown[2] > 100 && shown[0] < 60 && shown[1] < 60)
+      << "site not drawn with show_sites: (" << int(shown[0]) << "," << int(shown[1]) << "," << int(shown[2]) << ")";
+  EXPECT_FALSE(hidden[2] > 100 && hidden[0] < 60 && hidden[1] < 60)
+      << "site drawn by default: (" << int(hidden[0]) << "," << int(hidden[1]) << "," << int(hidden[2]) << ")";
 }
 
 TEST_F(RendererTest, MarkerLandsWhereTheCameraModelProjectsItAndDepthIsOpticalZ) {

@@ -60,6 +60,10 @@ struct RendererOptions {
   // Shadow map side in texels; -1: the model's visual.quality.shadowsize (MuJoCo's default 4096). The
   // shadow pass costs about the same at any image size, so at 224x224 this dominates the frame time.
   int shadow_map_size = -1;
+  // Sites (grasp sites, the tcp, the object centre) are markers for code, not scenery: drawn, they
+  // would hand a policy the answer (a green dot on the grasp point even in the no-anchor baseline).
+  // On only for debugging views.
+  bool show_sites = false;
 };
 
 // The camera to render from: a free camera in the OpenCV optical frame, or one of the model's cameras.
