@@ -1,9 +1,11 @@
-# experiments: the `spacevla` command-line tool (demo now; collect, train, eval, report later).
-add_library(spacevla_experiments STATIC anchor_client.cpp demo.cpp anchors_cli.cpp)
+# experiments: the `spacevla` command-line tool (demo, anchors, collect; train, eval, report later).
+add_library(spacevla_experiments STATIC anchor_client.cpp demo.cpp anchors_cli.cpp anchored_episode.cpp collect.cpp
+  dataset_stats.cpp progress.cpp)
 target_include_directories(spacevla_experiments PUBLIC .)
 target_link_libraries(spacevla_experiments
-  PUBLIC spacevla_anchor_core spacevla_projection spacevla_wire CLI11::CLI11
-  PRIVATE nlohmann_json::nlohmann_json opencv_imgproc)
+  PUBLIC spacevla_anchor_core spacevla_projection spacevla_wire spacevla_sim spacevla_sim_expert CLI11::CLI11
+    nlohmann_json::nlohmann_json
+  PRIVATE opencv_imgproc)
 
 add_executable(spacevla main.cpp)
 target_link_libraries(spacevla PRIVATE spacevla_experiments)

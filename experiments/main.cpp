@@ -1,11 +1,13 @@
 // spacevla: the project's command-line tool. Subcommands: demo (the main job), anchors (manage anchors
-// on a running server). Later issues add collect, train, eval and report.
+// on a running server), collect (expert demonstrations). Later issues add train, eval and report.
 #include <CLI/CLI.hpp>
 
+#include <cstdio>
 #include <iostream>
 
 #include "anchor_client.hpp"
 #include "anchors_cli.hpp"
+#include "collect.hpp"
 #include "demo.hpp"
 
 int main(int argc, char** argv) {
@@ -35,6 +37,52 @@ int main(int argc, char** argv) {
   });
 
   add_anchors_command(app);
+
+  CollectOptions collect;
+  collect.assets_dir = SPACEVLA_ASSETS_DIR;
+  std::vector<int> collect_size{collect.width, collect.height};
+  bool no_anchors = false, quiet = false;
+  CLI::App* collect_cmd = app.add_subcommand(
+      "collect",
+      "expert pick-and-place demonstrations in the paper's layout: episode_XXXX_<time>/ (raw and anchor-marked frames, "
+      "trajectory, anchor annotations, metadata, openvla_train.jsonl), a train/val split by episode and OpenVLA "
+      "dataset_statistics.json; resumes an interrupted run in the same --out");
+  collect_cmd->add_option("--out", collect.out_dir, "dataset folder (created; an existing one is resumed)")
+      ->capture_default_str();
+  collect_cmd->add_option("--episodes", collect.episodes, "number of episodes")->capture_default_str();
+  collect_cmd->add_option("--seed", collect.seed, "base seed: episode i uses seed + i")->capture_default_str();
+  collect_cmd->add_option("--workers", collect.workers, "episodes recorded in parallel (one simulator each)")
+      ->capture_default_str();
+  collect_cmd->add_option("--size", collect_size, "image width height, pixels")->expected(2)->capture_default_str();
+  collect_cmd->add_option("--camera", collect.camera, "camera: random (static, jitter or orbit per episode), static, jitter, orbit")
+      ->check(CLI::IsMember({"random", "static", "jitter", "orbit"}))
+      ->capture_default_str();
+  collect_cmd->add_option("--mode", collect.mode, "mask mode: decal (occlusion-aware), disk, or fixed (the paper's)")
+      ->check(CLI::IsMember({"decal", "disk", "fixed"}))
+      ->capture_default_str();
+  collect_cmd->add_flag("--no-anchors", no_anchors, "the no-anchor baseline: unmarked frames and its instruction");
+  collect_cmd->add_option("--train-fraction", collect.train_fraction, "episodes in the training split (0.6: 120 of 200)")
+      ->capture_default_str();
+  collect_cmd->add_option("--max-steps", collect.max_steps, "control steps per episode (10 Hz)")->capture_default_str();
+  collect_cmd->add_option("--attempts", collect.max_attempts, "tries (new seeds) for an episode whose demonstration fails")
+      ->capture_default_str();
+  collect_cmd->add_option("--expert-step", collect.expert_step_m, "expert translation per step, metres")
+      ->capture_default_str();
+  collect_cmd->add_option("--server", collect.server, "use a running anchor server (host:port) instead of starting one");
+  collect_cmd->add_option("--token", collect.token, "bearer token for --server")->envname("SPACEVLA_TOKEN");
+  collect_cmd->add_option("--assets", collect.assets_dir, "asset folder")->capture_default_str();
+  collect_cmd->add_flag("--quiet", quiet, "no progress bar");
+  collect_cmd->callback([&] {
+    collect.width = collect_size[0];
+    collect.height = collect_size[1];
+    collect.anchors = !no_anchors;
+    collect.progress = !quiet;
+    const CollectSummary s = run_collect(collect);
+    std::printf("collected %d episode(s) (%d resumed) into %s: %ld frames, %d attempt(s), first-attempt expert success "
+                "%d/%d, %d episode(s) excluded (every attempt failed); %.1f s, %.2f episodes/min\n",
+                s.collected, s.resumed, collect.out_dir.c_str(), s.frames, s.attempts, s.first_attempt_successes,
+                s.collected, s.failed_episodes, s.wall_s, s.wall_s > 0 ? 60.0 * s.collected / s.wall_s : 0.0);
+  });
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,153 @@
+#include "anchored_episode.hpp"
+
+#include <cstring>
+#include <stdexcept>
+
+#include "spacevla/projection/pose.hpp"
+#include "spacevla/sim_backend/tabletop.hpp"
+#include "spacevla/wire/convert.hpp"
+
+namespace spacevla::experiments {
+
+namespace pj = spacevla::projection;
+namespace sb = spacevla::sim_backend;
+using Stub = v1::AnchorService::Stub;
+
+namespace {
+
+constexpr const char* kTableId = "table";
+constexpr const char* kObjectId = "object";
+
+pj::Isometry3d table_pose() {
+  return pj::make_pose(pj::Vector3d(sb::kTableFramePos[0], sb::kTableFramePos[1], sb::kTableFramePos[2]),
+                       pj::Quaterniond::Identity());
+}
+
+}  // namespace
+
+AnchorMarker::AnchorMarker(AnchorClient& client, std::string scene_id, MarkerOptions options)
+    : client_(client), scene_id_(std::move(scene_id)), options_(options) {
+  request_.set_scene_id(scene_id_);
+  request_.set_mode(options_.mode);
+  request_.mutable_overlay()->set_alpha(options_.alpha);
+  request_.mutable_rgb()->set_encoding(v1::Image::RAW_RGB8);
+  v1::ObjectState* object = request_.add_object_poses();
+  object->set_object_id(kObjectId);
+}
+
+void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& sim) {
+  active_ = true;  // so end() deletes the scene, ours or one left over under this id
+  end();
+  v1::CreateSceneRequest create;
+  create.set_scene_id(scene_id_);
+  v1::SceneObject* table = create.add_objects();
+  table->set_object_id(kTableId);
+  table->set_asset("table");
+  wire::to_proto(table_pose(), table->mutable_t_world_object());
+  v1::SceneObject* object = create.add_objects();
+  object->set_object_id(kObjectId);
+  object->set_asset(episode.object);
+  wire::to_proto(sim.observation().T_world_object, object->mutable_t_world_object());
+  client_.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
+  active_ = true;
+
+  // The user's two clicks, as the server stores them: object-relative poses with +z the surface
+  // normal. Grasp: the affordance's grasp site on the object (its z is the approach, outward).
+  v1::CreateAnchorRequest grasp;
+  grasp.set_scene_id(scene_id_);
+  grasp.set_kind(v1::GRASP);
+  grasp.set_radius_m(episode.anchors.grasp_radius_m);
+  grasp.set_author("expert");
+  grasp.mutable_explicit_pose()->set_parent_object_id(kObjectId);
+  wire::to_proto(episode.T_object_grasp, grasp.mutable_explicit_pose()->mutable_t_parent_anchor());
+  grasp_ = client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, grasp);
+  // Place: on the table top, normal up.
+  v1::CreateAnchorRequest place;
+  place.set_scene_id(scene_id_);
+  place.set_kind(v1::PLACE);
+  place.set_radius_m(episode.anchors.place_radius_m);
+  place.set_author("expert");
+  place.mutable_explicit_pose()->set_parent_object_id(kTableId);
+  const pj::Isometry3d T_world_place = pj::make_pose(episode.anchors.p_world_place, pj::Quaterniond::Identity());
+  wire::to_proto(pj::Isometry3d(table_pose().inverse() * T_world_place),
+                 place.mutable_explicit_pose()->mutable_t_parent_anchor());
+  place_ = client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, place);
+  post_grasp_ = false;
+  first_frame_ = true;
+}
+
+void AnchorMarker::mark(const sb::SimObservation& obs, cv::Mat3b* marked, v1::RenderMasksResponse* masks) {
+  if (!active_) throw std::logic_error("AnchorMarker::mark before begin");
+  if (obs.events.grasp_done && !post_grasp_) {
+    v1::SetStageRequest stage;
+    stage.set_scene_id(scene_id_);
+    stage.set_stage(v1::POST_GRASP);
+    client_.call<v1::SetStageRequest, v1::Scene>("SetStage", &Stub::SetStage, stage);
+    post_grasp_ = true;
+  }
+  const cv::Mat3b& rgb = obs.frame.rgb;
+  wire::to_proto(obs.camera, request_.mutable_camera());
+  wire::to_proto(obs.T_world_object, request_.mutable_object_poses(0)->mutable_t_world_object());
+  v1::Image* image = request_.mutable_rgb();
+  image->set_width(static_cast<uint32_t>(rgb.cols));
+  image->set_height(static_cast<uint32_t>(rgb.rows));
+  image->set_data(rgb.data, rgb.total() * 3);  // Mat3b rows are contiguous (the renderer allocates them)
+  request_.set_recapture_fixed(first_frame_);   // FIXED masks: captured on the episode's first frame
+  first_frame_ = false;
+  *masks = client_.call<v1::RenderMasksRequest, v1::RenderMasksResponse>("RenderMasks", &Stub::RenderMasks, request_);
+  const std::string& pixels = masks->composited().data();
+  if (pixels.size() != rgb.total() * 3) {
+    throw std::runtime_error("RenderMasks returned a " + std::to_string(pixels.size()) + "-byte frame, expected " +
+                             std::to_string(rgb.total() * 3));
+  }
+  marked->create(rgb.rows, rgb.cols);
+  std::memcpy(marked->data, pixels.data(), pixels.size());
+}
+
+void AnchorMarker::end() {
+  if (!active_) return;
+  active_ = false;
+  v1::DeleteSceneRequest del;
+  del.set_scene_id(scene_id_);
+  try {
+    client_.call<v1::DeleteSceneRequest, v1::DeleteSceneResponse>("DeleteScene", &Stub::DeleteScene, del);
+  } catch (const RpcError& e) {
+    if (e.code != grpc::StatusCode::NOT_FOUND) throw;
+  }
+}
+
+RolloutResult run_expert_episode(sb::Simulator& sim, const sb::EpisodeConfig& config, AnchorMarker* marker,
+                                 const sb::ExpertConfig& expert_config, int max_steps,
+                                 const std::function<void(const StepRecord&)>& on_step) {
+  const sb::SimObservation* obs = &sim.reset(config);
+  const sb::EpisodeInfo& episode = sim.episode();
+  if (marker) marker->begin(episode, sim);
+  const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), episode.affordance);
+  sb::ScriptedExpert expert(sim.model(), sim.indices(), grasp, episode.anchors.p_world_place, expert_config);
+  cv::Mat3b marked;
+  v1::RenderMasksResponse masks;
+  RolloutResult result;
+  for (;;) {
+    if (marker) {
+      marker->mark(*obs, &marked, &masks);
+    } else {
+      marked = obs->frame.rgb;
+    }
+    const bool last = obs->events.done || result.steps >= max_steps;
+    StepRecord record{*obs, marked, masks};
+    if (!last) {
+      record.action = expert.act(sim.data());
+      record.has_action = true;
+    }
+    record.expert_phase = expert.phase_name();
+    on_step(record);
+    if (last) break;
+    obs = &sim.step(record.action);
+    ++result.steps;
+  }
+  result.events = obs->events;
+  result.last_phase = expert.phase_name();
+  return result;
+}
+
+}  // namespace spacevla::experiments

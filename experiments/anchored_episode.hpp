@@ -1,0 +1,92 @@
+// Runs simulated expert episodes with their anchors on an anchor server, the way the product runs a
+// policy: at every control step the server re-projects the stored 3D anchors through the current
+// camera (with occlusion) and composites green (grasp) / blue (place) masks into the frame.
+//
+//   AnchorMarker     keeps one anchor-server scene in step with one Simulator episode: creates the
+//                    scene (table + the episode's object) and the two anchors, object-relative (the
+//                    grasp anchor on the object at the affordance's grasp site, +z its approach; the
+//                    place anchor on the table), then marks each observation. When the task monitor
+//                    reports the grasp done it sets the scene's stage to POST_GRASP, so the server
+//                    retires the grasp anchor and later frames carry only the place mask (paper §3.1).
+//   run_expert_episode
+//                    reset -> ScriptedExpert act -> Simulator step until the monitor says done or the
+//                    step limit, calling back with every observation, its marked frame and the action
+//                    taken from it.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "anchor_client.hpp"
+#include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/simulator.hpp"
+
+namespace spacevla::experiments {
+
+// The instructions of DESIGN.md §6: with anchors, and for the no-anchor baseline.
+inline constexpr const char* kAnchorInstruction =
+    "Pick up the object by the green region and place it on the blue region.";
+inline constexpr const char* kNoAnchorInstruction = "Pick up the object and place it on the table.";
+
+struct MarkerOptions {
+  v1::MaskMode mode = v1::DECAL;
+  double alpha = 0.5;
+};
+
+class AnchorMarker {
+ public:
+  // `scene_id` must be free on the server or owned by this marker's earlier episodes (begin()
+  // replaces it). The client must outlive the marker.
+  AnchorMarker(AnchorClient& client, std::string scene_id, MarkerOptions options = {});
+
+  // Creates (replacing) the scene and the episode's two anchors. Throws RpcError.
+  void begin(const sim_backend::EpisodeInfo& episode, const sim_backend::Simulator& sim);
+  // Marks one observation into `marked` (RGB, the frame's size); on the step the grasp completes
+  // first moves the scene to POST_GRASP. `masks` receives the server's per-anchor mask annotations.
+  void mark(const sim_backend::SimObservation& obs, cv::Mat3b* marked, v1::RenderMasksResponse* masks);
+  // Deletes the scene (and its anchors). Safe to call twice.
+  void end();
+
+  const v1::Anchor& grasp_anchor() const { return grasp_; }
+  const v1::Anchor& place_anchor() const { return place_; }
+  const std::string& scene_id() const { return scene_id_; }
+
+ private:
+  AnchorClient& client_;
+  std::string scene_id_;
+  MarkerOptions options_;
+  v1::Anchor grasp_, place_;
+  v1::RenderMasksRequest request_;  // reused: only poses, camera and pixels change per step
+  bool active_ = false;
+  bool post_grasp_ = false;
+  bool first_frame_ = true;
+};
+
+// One control step as the callback sees it. `action` is what the expert returned for `obs` (and the
+// simulator then executed); on the final observation (done or step limit) has_action is false.
+struct StepRecord {
+  const sim_backend::SimObservation& obs;
+  const cv::Mat3b& marked;
+  const v1::RenderMasksResponse& masks;
+  sim_backend::Action action{};
+  bool has_action = false;
+  const char* expert_phase = "";
+};
+
+struct RolloutResult {
+  sim_backend::TaskEvents events;
+  int steps = 0;            // actions executed
+  std::string last_phase;
+};
+
+// Runs one episode: sim.reset(config), marker->begin, then until the monitor says done or max_steps
+// actions: mark, act, call back, step. marker == nullptr: the no-anchor baseline (frames unmarked,
+// StepRecord::masks empty). The marker's scene is left in place
+// (end() it, or reuse the marker: begin() replaces it).
+RolloutResult run_expert_episode(sim_backend::Simulator& sim, const sim_backend::EpisodeConfig& config,
+                                 AnchorMarker* marker, const sim_backend::ExpertConfig& expert_config,
+                                 int max_steps, const std::function<void(const StepRecord&)>& on_step);
+
+}  // namespace spacevla::experiments

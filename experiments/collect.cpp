@@ -1,0 +1,521 @@
+#include "collect.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <random>
+#include <regex>
+#include <sstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "anchor_client.hpp"
+#include "anchored_episode.hpp"
+#include "dataset_stats.hpp"
+#include "progress.hpp"
+#include "spacevla/anchor_server/service.hpp"
+#include "spacevla/projection/image_io.hpp"
+#include "spacevla/projection/pose.hpp"
+
+namespace spacevla::experiments {
+
+namespace fs = std::filesystem;
+namespace pj = spacevla::projection;
+namespace sb = spacevla::sim_backend;
+using nlohmann::json;
+
+namespace {
+
+constexpr uint64_t kAttemptStride = uint64_t{1} << 32;
+constexpr const char* kConfigFile = "collect_config.json";
+
+json pose_json(const Eigen::Isometry3d& T) {
+  const pj::QuatWxyz q = pj::to_wxyz(Eigen::Quaterniond(T.linear()));
+  const Eigen::Vector3d p = T.translation();
+  return {{"p", {p.x(), p.y(), p.z()}}, {"q_wxyz", {q.qw, q.qx, q.qy, q.qz}}};
+}
+
+json camera_json(const pj::Camera& c) {
+  const pj::Intrinsics& k = c.intrinsics;
+  return {{"T_world_cam", pose_json(c.T_world_cam)},
+          {"intrinsics", {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}}}};
+}
+
+json events_json(const sb::TaskEvents& e) {
+  return {{"grasped", e.grasped},   {"grasp_done", e.grasp_done}, {"grasp_success", e.grasp_success},
+          {"released", e.released}, {"placed", e.placed},         {"place_success", e.place_success},
+          {"dropped", e.dropped},   {"timed_out", e.timed_out},   {"done", e.done},
+          {"grasp_distance_m", e.grasp_distance_m},               {"place_distance_m", e.place_distance_m}};
+}
+
+json anchor_json(const v1::Anchor& a) {
+  const v1::Pose& T = a.t_parent_anchor();
+  return {{"anchor_id", a.anchor_id()},
+          {"kind", v1::AnchorKind_Name(a.kind())},
+          {"parent_object_id", a.parent_object_id()},
+          {"T_parent_anchor",
+           {{"p", {T.translation().x(), T.translation().y(), T.translation().z()}},
+            {"q_wxyz", {T.rotation().qw(), T.rotation().qx(), T.rotation().qy(), T.rotation().qz()}}}},
+          {"radius_m", a.radius_m()},
+          {"p_world_initial", {a.p_world().x(), a.p_world().y(), a.p_world().z()}}};
+}
+
+json mask_json(const v1::AnchorMask& m) {
+  return {{"kind", v1::AnchorKind_Name(m.kind())},
+          {"centre_px", {m.centre_u(), m.centre_v()}},
+          {"centre_in_front", m.centre_in_front()},
+          {"occluded", m.occluded()},
+          {"visible_fraction", m.visible_fraction()},
+          {"pixel_count", m.pixel_count()},
+          {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}}};
+}
+
+std::string utc_timestamp() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char text[32];
+  std::strftime(text, sizeof text, "%Y%m%dT%H%M%SZ", &tm);
+  return text;
+}
+
+std::string frame_name(int step) {
+  char name[16];
+  std::snprintf(name, sizeof name, "%04d.png", step);
+  return name;
+}
+
+void write_text(const fs::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out.flush()) throw std::runtime_error("cannot write " + path.string());
+}
+
+json read_json(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot read " + path.string());
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    throw std::runtime_error(path.string() + ": " + e.what());
+  }
+}
+
+// Flushes the file system holding `dir`, so a renamed episode directory is never seen with empty
+// files after a crash.
+void sync_filesystem(const fs::path& dir) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd < 0) return;
+  ::syncfs(fd);
+  ::close(fd);
+}
+
+// What shapes the data: a resumed collect must match it.
+json config_json(const CollectOptions& o) {
+  return {{"episodes", o.episodes},       {"seed", o.seed},           {"width", o.width},
+          {"height", o.height},           {"camera", o.camera},       {"mask_mode", o.mode},
+          {"anchors", o.anchors},         {"train_fraction", o.train_fraction},
+          {"max_steps", o.max_steps},     {"max_attempts", o.max_attempts},
+          {"expert_step_m", o.expert_step_m}, {"dataset_name", o.dataset_name}};
+}
+
+v1::MaskMode parse_mask_mode(const std::string& mode) {
+  if (mode == "decal") return v1::DECAL;
+  if (mode == "disk") return v1::DISK;
+  if (mode == "fixed") return v1::FIXED;
+  throw std::invalid_argument("--mode: '" + mode + "' is not decal, disk or fixed");
+}
+
+sb::CameraMotion camera_for(const std::string& camera, uint64_t seed) {
+  if (camera != "random") return sb::parse_camera_motion(camera);
+  static const sb::CameraMotion kChoices[] = {sb::CameraMotion::kStatic, sb::CameraMotion::kJitter,
+                                              sb::CameraMotion::kOrbit};
+  std::mt19937_64 rng(seed ^ 0xCA3E8A5ull);
+  return kChoices[std::uniform_int_distribution<int>(0, 2)(rng)];
+}
+
+const char* camera_name(sb::CameraMotion m) {
+  switch (m) {
+    case sb::CameraMotion::kStatic: return "static";
+    case sb::CameraMotion::kOrbit: return "orbit";
+    case sb::CameraMotion::kJitter: return "jitter";
+    case sb::CameraMotion::kScripted: return "scripted";
+  }
+  return "?";
+}
+
+void validate(const CollectOptions& o) {
+  if (o.episodes < 1 || o.episodes > 9999) throw std::invalid_argument("--episodes: must be in [1, 9999]");
+  if (o.workers < 1 || o.workers > 64) throw std::invalid_argument("--workers: must be in [1, 64]");
+  if (o.width < 16 || o.height < 16 || o.width > 4096 || o.height > 4096) {
+    throw std::invalid_argument("--size: width and height must be in [16, 4096]");
+  }
+  if (!(o.train_fraction >= 0 && o.train_fraction <= 1)) throw std::invalid_argument("--train-fraction: must be in [0, 1]");
+  if (o.max_steps < 1) throw std::invalid_argument("--max-steps: must be >= 1");
+  if (o.max_attempts < 1) throw std::invalid_argument("--attempts: must be >= 1");
+  if (!(o.expert_step_m > 0.001 && o.expert_step_m <= 0.04)) {
+    throw std::invalid_argument("--expert-step: must be in (0.001, 0.04] m (the controller clamps at 0.05)");
+  }
+  if (o.camera != "random") sb::parse_camera_motion(o.camera);  // throws naming the accepted ones
+  parse_mask_mode(o.mode);
+}
+
+struct EpisodeOutcome {
+  bool success = false;
+  int attempts = 0;
+  int first_attempt_success = 0;
+};
+
+// One worker's tools: a Simulator, and a marker on its own anchor-server scene.
+class Worker {
+ public:
+  Worker(const CollectOptions& o, const std::string& address, int id)
+      : options_(o), sim_(sim_options(o)), client_(address, o.token),
+        marker_(client_, "collect_w" + std::to_string(id), MarkerOptions{parse_mask_mode(o.mode), 0.5}) {}
+  ~Worker() {
+    try {
+      marker_.end();
+    } catch (...) {  // the server may already be gone; the scene dies with its database
+    }
+  }
+
+  EpisodeOutcome collect(int index, const fs::path& out_dir) {
+    EpisodeOutcome outcome;
+    const fs::path partial = out_dir / ("." + episode_prefix(index) + ".partial");
+    for (int attempt = 0; attempt < options_.max_attempts; ++attempt) {
+      fs::remove_all(partial);
+      const bool last_attempt = attempt + 1 == options_.max_attempts;
+      ++outcome.attempts;
+      const bool ok = record(index, attempt, partial);
+      if (attempt == 0) outcome.first_attempt_success = ok;
+      if (ok || last_attempt) {
+        outcome.success = ok;
+        sync_filesystem(partial);
+        fs::rename(partial, out_dir / (episode_prefix(index) + "_" + utc_timestamp()));
+        return outcome;
+      }
+    }
+    return outcome;
+  }
+
+ private:
+  static sb::SimOptions sim_options(const CollectOptions& o) {
+    sb::SimOptions s;
+    s.assets_dir = o.assets_dir;
+    return s;
+  }
+
+  // One attempt into `dir`; true when the demonstration succeeded by the task rules.
+  bool record(int index, int attempt, const fs::path& dir) {
+    const uint64_t seed = episode_seed(options_.seed, index, attempt);
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.camera_motion = camera_for(options_.camera, seed);
+    config.width = options_.width;
+    config.height = options_.height;
+    sb::ExpertConfig expert;
+    expert.max_step_m = options_.expert_step_m;
+
+    fs::create_directories(dir / "frames" / "raw");
+    fs::create_directories(dir / "frames" / "marked");
+    std::ofstream trajectory(dir / "trajectory.jsonl");
+    std::ofstream train(dir / "openvla_train.jsonl");
+    const std::string instruction = options_.anchors ? kAnchorInstruction : kNoAnchorInstruction;
+    json frames = json::array();
+    int frame_count = 0;
+    const RolloutResult result = run_expert_episode(
+        sim_, config, options_.anchors ? &marker_ : nullptr, expert, options_.max_steps, [&](const StepRecord& r) {
+          const int k = r.obs.step_index;
+          const std::string name = frame_name(k);
+          pj::write_png_rgb((dir / "frames" / "raw" / name).string(), r.obs.frame.rgb);
+          pj::write_png_rgb((dir / "frames" / "marked" / name).string(), r.marked);
+          ++frame_count;
+          json row = {{"step", k},
+                      {"time_s", r.obs.time_s},
+                      {"joint_positions_rad", r.obs.joint_positions_rad},
+                      {"T_world_tcp", pose_json(r.obs.T_world_tcp)},
+                      {"gripper_opening", r.obs.gripper_opening},
+                      {"action", r.has_action ? json(r.action) : json(nullptr)},
+                      {"gripper_command", r.has_action ? json(r.action[6]) : json(nullptr)},
+                      {"stage", r.obs.events.grasp_done ? "POST_GRASP" : "PRE_GRASP"},
+                      {"expert_phase", r.expert_phase},
+                      {"T_world_object", pose_json(r.obs.T_world_object)},
+                      {"events", events_json(r.obs.events)}};
+          trajectory << row.dump() << '\n';
+          json masks = json::array();
+          for (const v1::AnchorMask& m : r.masks.masks()) masks.push_back(mask_json(m));
+          frames.push_back({{"step", k}, {"camera", camera_json(r.obs.camera)}, {"masks", masks}});
+          if (r.has_action) {
+            train << json{{"image", "frames/marked/" + name}, {"instruction", instruction}, {"action", r.action}}.dump()
+                  << '\n';
+          }
+        });
+    trajectory.close();
+    train.close();
+    if (!trajectory || !train) throw std::runtime_error("cannot write the episode files in " + dir.string());
+
+    const sb::EpisodeInfo& e = sim_.episode();
+    json annotations = {{"grasp_anchor", options_.anchors ? anchor_json(marker_.grasp_anchor()) : json(nullptr)},
+                        {"place_anchor", options_.anchors ? anchor_json(marker_.place_anchor()) : json(nullptr)},
+                        {"grasp_anchor_p_object", {e.anchors.p_object_grasp.x(), e.anchors.p_object_grasp.y(),
+                                                   e.anchors.p_object_grasp.z()}},
+                        {"place_anchor_p_world", {e.anchors.p_world_place.x(), e.anchors.p_world_place.y(),
+                                                  e.anchors.p_world_place.z()}},
+                        {"mask_mode", options_.mode},
+                        {"frames", std::move(frames)}};
+    write_text(dir / "annotations.json", annotations.dump(1) + "\n");
+    const sb::TaskEvents& ev = result.events;
+    json metadata = {{"episode", index},
+                     {"seed", seed},
+                     {"attempt", attempt},
+                     {"object", e.object},
+                     {"affordance", e.affordance},
+                     {"T_world_object_initial", pose_json(sb::object_pose(e.spec))},
+                     {"grasp_radius_m", e.anchors.grasp_radius_m},
+                     {"place_radius_m", e.anchors.place_radius_m},
+                     {"camera", camera_name(config.camera_motion)},
+                     {"width", options_.width},
+                     {"height", options_.height},
+                     {"mask_mode", options_.mode},
+                     {"anchors", options_.anchors},
+                     {"instruction", instruction},
+                     {"control_rate_hz", 10},
+                     {"frames", frame_count},
+                     {"steps", result.steps},
+                     {"expert_success", ev.place_success},
+                     {"last_expert_phase", result.last_phase},
+                     {"events", events_json(ev)},
+                     {"action_convention",
+                      "[dx dy dz droll dpitch dyaw gripper]: world-frame translation (m), extrinsic world RPY "
+                      "about the tcp (rad), gripper 0 closed / 1 open"}};
+    write_text(dir / "metadata.json", metadata.dump(2) + "\n");
+    return ev.place_success;
+  }
+
+  const CollectOptions& options_;
+  sb::Simulator sim_;
+  AnchorClient client_;
+  AnchorMarker marker_;
+};
+
+// index -> directory name of the complete episodes in out_dir; removes partial ones.
+std::map<int, std::string> scan_episodes(const fs::path& out_dir) {
+  static const std::regex complete(R"(episode_(\d{4,})_\d{8}T\d{6}Z)");
+  static const std::regex partial(R"(\.episode_\d{4,}\.partial)");
+  std::map<int, std::string> found;
+  for (const fs::directory_entry& entry : fs::directory_iterator(out_dir)) {
+    const std::string name = entry.path().filename().string();
+    std::smatch m;
+    if (std::regex_match(name, partial)) {
+      fs::remove_all(entry.path());  // an interrupted episode: collected again
+    } else if (entry.is_directory() && std::regex_match(name, m, complete) &&
+               fs::exists(entry.path() / "metadata.json")) {
+      const int index = std::stoi(m[1]);
+      if (found.count(index)) throw std::runtime_error(out_dir.string() + " holds episode " + std::to_string(index) + " twice");
+      found[index] = name;
+    }
+  }
+  return found;
+}
+
+// dataset.json, the split jsonl files and dataset_statistics.json, from what is on disk.
+void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, CollectSummary* summary) {
+  const std::map<int, std::string> episodes = scan_episodes(out_dir);
+  const std::vector<int> train = train_episode_indices(o.episodes, o.train_fraction, o.seed);
+  std::ofstream train_jsonl(out_dir / "openvla_train.jsonl"), val_jsonl(out_dir / "openvla_val.jsonl");
+  std::vector<ActionRow> train_actions;
+  size_t train_trajectories = 0;
+  json manifest = json::array();
+  std::map<std::string, std::pair<int, int>> per_affordance;
+  int train_count = 0, val_count = 0;
+  summary->frames = 0;
+  summary->failed_episodes = 0;
+  for (const auto& [index, name] : episodes) {
+    if (index >= o.episodes) continue;  // collected by a larger earlier run: not part of this dataset
+    const json meta = read_json(out_dir / name / "metadata.json");
+    const bool is_train = std::binary_search(train.begin(), train.end(), index);
+    const bool ok = meta.at("expert_success").get<bool>();
+    summary->frames += meta.at("frames").get<long>();
+    summary->failed_episodes += !ok;
+    auto& pa = per_affordance[meta.at("object").get<std::string>() + "/" + meta.at("affordance").get<std::string>()];
+    pa.first += ok;
+    ++pa.second;
+    manifest.push_back({{"episode", index},
+                        {"directory", name},
+                        {"split", ok ? (is_train ? "train" : "val") : "excluded"},
+                        {"object", meta.at("object")},
+                        {"affordance", meta.at("affordance")},
+                        {"camera", meta.at("camera")},
+                        {"seed", meta.at("seed")},
+                        {"attempt", meta.at("attempt")},
+                        {"expert_success", ok},
+                        {"frames", meta.at("frames")}});
+    if (!ok) continue;
+    (is_train ? train_count : val_count) += 1;
+    std::ifstream in(out_dir / name / "openvla_train.jsonl");
+    std::string line;
+    bool any = false;
+    while (std::getline(in, line)) {
+      json row = json::parse(line);
+      row["image"] = name + "/" + row.at("image").get<std::string>();
+      (is_train ? train_jsonl : val_jsonl) << row.dump() << '\n';
+      if (is_train) {
+        train_actions.push_back(row.at("action").get<ActionRow>());
+        any = true;
+      }
+    }
+    train_trajectories += any;
+  }
+  json stats = json::object();
+  if (!train_actions.empty()) {
+    stats[o.dataset_name] = to_json(compute_action_statistics(train_actions, train_trajectories));
+  }
+  write_text(out_dir / "dataset_statistics.json", stats.dump(2) + "\n");
+  json affordances = json::object();
+  for (const auto& [k, v] : per_affordance) affordances[k] = {{"expert_success", v.first}, {"episodes", v.second}};
+  write_text(out_dir / "dataset.json",
+             json{{"name", o.dataset_name},
+                  {"config", config_json(o)},
+                  {"episodes", manifest},
+                  {"train_episodes", train_count},
+                  {"val_episodes", val_count},
+                  {"excluded_episodes", summary->failed_episodes},
+                  {"frames", summary->frames},
+                  {"per_affordance", affordances}}
+                     .dump(1) +
+                 "\n");
+  if (!train_jsonl.flush() || !val_jsonl.flush()) throw std::runtime_error("cannot write the split jsonl files");
+}
+
+}  // namespace
+
+uint64_t episode_seed(uint64_t base_seed, int index, int attempt) {
+  return base_seed + static_cast<uint64_t>(index) + static_cast<uint64_t>(attempt) * kAttemptStride;
+}
+
+std::string episode_prefix(int index) {
+  char name[32];
+  std::snprintf(name, sizeof name, "episode_%04d", index);
+  return name;
+}
+
+std::vector<int> train_episode_indices(int n, double train_fraction, uint64_t seed) {
+  std::vector<int> order(static_cast<size_t>(std::max(n, 0)));
+  for (int i = 0; i < n; ++i) order[i] = i;
+  std::mt19937_64 rng(seed ^ 0x5B1170ull);
+  for (int i = n - 1; i > 0; --i) std::swap(order[i], order[std::uniform_int_distribution<int>(0, i)(rng)]);
+  const int train = static_cast<int>(std::lround(n * train_fraction));
+  std::vector<int> result(order.begin(), order.begin() + train);
+  std::sort(result.begin(), result.end());
+  return result;
+}
+
+CollectSummary run_collect(const CollectOptions& options) {
+  validate(options);
+  const auto t0 = std::chrono::steady_clock::now();
+  const fs::path out_dir = options.out_dir;
+  fs::create_directories(out_dir);
+  const json config = config_json(options);
+  const fs::path config_path = out_dir / kConfigFile;
+  if (fs::exists(config_path)) {
+    json existing = read_json(config_path);
+    json a = existing, b = config;
+    a.erase("episodes");  // a resume may ask for more (or fewer) episodes of the same dataset
+    b.erase("episodes");
+    if (a != b) {
+      throw std::runtime_error(out_dir.string() + " holds a dataset collected with other options (" + existing.dump() +
+                               "); pass a fresh --out or the same options");
+    }
+  }
+  write_text(config_path, config.dump(2) + "\n");
+
+  const std::map<int, std::string> done = scan_episodes(out_dir);
+  std::vector<int> pending;
+  for (int i = 0; i < options.episodes; ++i) {
+    if (!done.count(i)) pending.push_back(i);
+  }
+  CollectSummary summary;
+  summary.episodes = options.episodes;
+  summary.resumed = options.episodes - static_cast<int>(pending.size());
+
+  std::unique_ptr<anchor_server::AnchorEngine> engine;
+  std::unique_ptr<anchor_server::AnchorServer> server;
+  std::string address = options.server;
+  const fs::path db = out_dir / ".collect_anchors.db";
+  if (address.empty() && options.anchors && !pending.empty()) {
+    anchor_server::EngineOptions engine_options;
+    engine_options.db_path = db.string();
+    engine_options.assets_dir = options.assets_dir;
+    for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(engine_options.db_path + suffix);
+    engine = std::make_unique<anchor_server::AnchorEngine>(engine_options);
+    anchor_server::ServerConfig server_config;
+    server_config.listen_address = "127.0.0.1:0";
+    server = std::make_unique<anchor_server::AnchorServer>(*engine, server_config);
+    address = "127.0.0.1:" + std::to_string(server->port());
+  }
+
+  if (!pending.empty()) {
+    const int workers = std::min<int>(options.workers, static_cast<int>(pending.size()));
+    if (options.progress) {
+      std::fprintf(stderr, "collect: %zu episode(s) to record into %s with %d worker(s)%s\n", pending.size(),
+                   out_dir.c_str(), workers, summary.resumed ? " (resuming)" : "");
+    }
+    std::optional<Progress> progress;
+    if (options.progress) progress.emplace("collect", options.episodes, summary.resumed);
+    std::atomic<size_t> next{0};
+    std::atomic<bool> stop{false};
+    std::mutex mutex;
+    std::exception_ptr failure;
+    auto work = [&](int id) {
+      try {
+        Worker worker(options, address, id);
+        for (size_t k; !stop && (k = next++) < pending.size();) {
+          const int index = pending[k];
+          const EpisodeOutcome outcome = worker.collect(index, out_dir);
+          {
+            std::lock_guard<std::mutex> lock(mutex);
+            ++summary.collected;
+            summary.attempts += outcome.attempts;
+            summary.first_attempt_successes += outcome.first_attempt_success;
+          }
+          std::ostringstream note;
+          note << episode_prefix(index) << (outcome.success ? " ok" : " FAILED") << " (" << outcome.attempts
+               << (outcome.attempts == 1 ? " attempt)" : " attempts)");
+          if (progress) progress->advance(note.str());
+        }
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!failure) failure = std::current_exception();
+        stop = true;
+      }
+    };
+    std::vector<std::thread> threads;
+    for (int id = 0; id < workers; ++id) threads.emplace_back(work, id);
+    for (std::thread& t : threads) t.join();
+    if (progress) progress->finish();
+    if (failure) std::rethrow_exception(failure);
+  }
+  server.reset();
+  engine.reset();
+  for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(db.string() + suffix);
+
+  write_dataset_files(options, out_dir, &summary);
+  summary.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return summary;
+}
+
+}  // namespace spacevla::experiments

@@ -1,0 +1,82 @@
+// `spacevla collect`: expert demonstrations in the paper's dataset layout (DESIGN.md §6).
+//
+// For each episode index i in [0, N): the Simulator's randomized episode for seed base + i (object,
+// pose, grasp affordance, place spot; camera mode drawn from the seed unless fixed), run by the
+// scripted expert with its anchors on an anchor server (AnchorMarker: masks re-projected every step,
+// the grasp anchor retired at the grasp event). A failed demonstration is re-drawn with the next
+// attempt's seed (base + i + attempt * 2^32), up to max_attempts; so episode i is deterministic for a
+// base seed, whatever the worker count or how often the job was interrupted.
+//
+// Layout under out_dir:
+//   collect_config.json            the options that shape the data (a resume must match them)
+//   episode_XXXX_<UTC timestamp>/  one per episode, complete or absent: written to
+//                                  .episode_XXXX.partial/, synced, then renamed
+//     frames/raw/NNNN.png          the rendered RGB observation of step NNNN
+//     frames/marked/NNNN.png       the same with the anchor masks composited (what the VLA sees)
+//     trajectory.jsonl             per observation: time, joints, tcp pose, gripper opening, the
+//                                  action taken from it (null on the last), gripper command, task
+//                                  stage, expert phase, object pose, task events
+//     annotations.json             the anchors as stored (object-relative poses, radii) and per frame
+//                                  the camera and each drawn anchor's image-space mask (centre, box,
+//                                  pixels, visible fraction, occlusion)
+//     metadata.json                object, affordance, seeds, camera, image size, mask mode, outcome
+//     openvla_train.jsonl          per action: {"image", "instruction", "action"} (image relative to
+//                                  the episode directory)
+//   dataset.json                   the manifest: every episode's directory, split, outcome, frames
+//   openvla_train.jsonl, openvla_val.jsonl
+//                                  the episode files concatenated by split (images relative to out_dir)
+//   dataset_statistics.json        OpenVLA action statistics from the TRAINING split only
+// The split is by episode: a seeded permutation of the indices, the first round(N * train_fraction)
+// train (120 / 80 for 200). Episodes whose every attempt failed are kept (outcome recorded) but left
+// out of both jsonl files and the statistics.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace spacevla::experiments {
+
+struct CollectOptions {
+  std::string out_dir = "out/dataset";
+  std::string assets_dir;              // defaults to the source tree's assets/
+  int episodes = 200;
+  uint64_t seed = 0;                   // base seed
+  int workers = 2;                     // parallel episodes (threads, one Simulator each)
+  int width = 224;
+  int height = 224;
+  std::string camera = "random";       // random (static / jitter / orbit from the seed) | static | jitter | orbit
+  std::string mode = "decal";          // mask mode: decal | disk | fixed
+  bool anchors = true;                 // false: the no-anchor baseline (unmarked frames, its instruction)
+  double train_fraction = 0.6;
+  int max_steps = 300;                 // 30 s at 10 Hz: the task's time limit
+  int max_attempts = 3;
+  double expert_step_m = 0.02;         // expert translation per step: ~150 frames per episode, like the paper
+  std::string server;                  // host:port of a running anchor server; empty = start one in-process
+  std::string token;
+  std::string dataset_name = "spacevla_tabletop";
+  bool progress = true;
+};
+
+struct CollectSummary {
+  int episodes = 0;                 // total in the dataset
+  int collected = 0;                // by this run
+  int resumed = 0;                  // already complete on disk
+  int attempts = 0;                 // by this run, including failed demonstrations
+  int first_attempt_successes = 0;  // by this run
+  int failed_episodes = 0;          // in the dataset: every attempt failed
+  long frames = 0;                  // in the dataset
+  double wall_s = 0;
+};
+
+// Throws std::invalid_argument for bad options (naming the option) and std::runtime_error when
+// out_dir holds a dataset collected with different options.
+CollectSummary run_collect(const CollectOptions& options);
+
+// The training episodes: indices of the first round(n * train_fraction) of a seeded permutation,
+// ascending.
+std::vector<int> train_episode_indices(int n, double train_fraction, uint64_t seed);
+uint64_t episode_seed(uint64_t base_seed, int index, int attempt);
+std::string episode_prefix(int index);  // "episode_0007"
+
+}  // namespace spacevla::experiments

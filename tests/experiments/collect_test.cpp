@@ -1,0 +1,258 @@
+// `spacevla collect`: the paper's dataset layout from real expert episodes (MuJoCo, anchor server on
+// loopback), the split, OpenVLA statistics, write-aside + resume, determinism, bad options.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "anchored_episode.hpp"
+#include "collect.hpp"
+#include "dataset_stats.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+namespace ex = spacevla::experiments;
+
+namespace {
+
+ex::CollectOptions small(const std::string& name, int episodes) {
+  ex::CollectOptions o;
+  o.out_dir = (fs::temp_directory_path() / ("spacevla_collect_test_" + name)).string();
+  fs::remove_all(o.out_dir);
+  o.assets_dir = SPACEVLA_ASSETS_DIR;
+  o.episodes = episodes;
+  o.seed = 40;
+  o.width = 96;
+  o.height = 96;
+  o.workers = 2;
+  o.progress = false;
+  return o;
+}
+
+json read_json(const fs::path& p) {
+  std::ifstream in(p);
+  return json::parse(in);
+}
+
+std::vector<json> read_jsonl(const fs::path& p) {
+  std::ifstream in(p);
+  std::vector<json> rows;
+  for (std::string line; std::getline(in, line);) rows.push_back(json::parse(line));
+  return rows;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// index -> episode directory
+std::map<int, fs::path> episode_dirs(const std::string& out) {
+  std::map<int, fs::path> dirs;
+  for (const auto& e : fs::directory_iterator(out)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("episode_", 0) == 0) dirs[std::stoi(name.substr(8, 4))] = e.path();
+  }
+  return dirs;
+}
+
+size_t count_files(const fs::path& dir) {
+  return static_cast<size_t>(std::distance(fs::directory_iterator(dir), fs::directory_iterator{}));
+}
+
+}  // namespace
+
+TEST(CollectSplit, TwoHundredEpisodesSplit120To80ByEpisodeDeterministically) {
+  const std::vector<int> train = ex::train_episode_indices(200, 0.6, 0);
+  ASSERT_EQ(train.size(), 120u);
+  EXPECT_TRUE(std::is_sorted(train.begin(), train.end()));
+  EXPECT_EQ(std::set<int>(train.begin(), train.end()).size(), 120u);
+  EXPECT_GE(train.front(), 0);
+  EXPECT_LT(train.back(), 200);
+  EXPECT_EQ(train, ex::train_episode_indices(200, 0.6, 0));
+  EXPECT_NE(train, ex::train_episode_indices(200, 0.6, 1));
+  // Not simply the first 120: the held-out episodes are spread over the collection order.
+  EXPECT_GT(train.back(), 150);
+  EXPECT_EQ(ex::train_episode_indices(5, 0.6, 0).size(), 3u);
+  EXPECT_EQ(ex::episode_prefix(7), "episode_0007");
+  EXPECT_NE(ex::episode_seed(0, 1, 0), ex::episode_seed(0, 1, 1));
+  EXPECT_NE(ex::episode_seed(0, 1, 1), ex::episode_seed(0, 2, 0));
+}
+
+TEST(DatasetStatistics, MatchNumpyConventions) {
+  std::vector<ex::ActionRow> rows;
+  for (int i = 0; i <= 100; ++i) rows.push_back({double(i), -double(i), 1, 0, 0, 0, i % 2 ? 1.0 : 0.0});
+  const ex::ActionStatistics s = ex::compute_action_statistics(rows, 3);
+  EXPECT_DOUBLE_EQ(s.mean[0], 50);
+  EXPECT_NEAR(s.std[0], std::sqrt(850.0), 1e-12);  // population std of 0..100
+  EXPECT_DOUBLE_EQ(s.q01[0], 1.0);                  // numpy.quantile(range(101), 0.01)
+  EXPECT_DOUBLE_EQ(s.q99[0], 99.0);
+  EXPECT_DOUBLE_EQ(s.min[1], -100);
+  EXPECT_DOUBLE_EQ(s.q01[1], -99.0);
+  EXPECT_DOUBLE_EQ(s.std[2], 0);
+  EXPECT_EQ(s.num_transitions, 101u);
+  EXPECT_EQ(s.num_trajectories, 3u);
+  const json j = ex::to_json(s);
+  EXPECT_EQ(j["action"]["mask"], json({true, true, true, true, true, true, false}));
+  EXPECT_DOUBLE_EQ(ex::quantile_sorted({0, 10}, 0.25), 2.5);
+  EXPECT_THROW(ex::compute_action_statistics({}, 0), std::invalid_argument);
+}
+
+TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
+  ex::CollectOptions o = small("layout", 3);
+  const ex::CollectSummary first = ex::run_collect(o);
+  EXPECT_EQ(first.collected, 3);
+  EXPECT_EQ(first.resumed, 0);
+  EXPECT_EQ(first.failed_episodes, 0);
+  std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
+  ASSERT_EQ(dirs.size(), 3u);
+  const std::vector<int> train = ex::train_episode_indices(3, o.train_fraction, o.seed);
+  ASSERT_EQ(train.size(), 2u);  // round(3 * 0.6)
+
+  std::vector<ex::ActionRow> train_actions;
+  for (const auto& [index, dir] : dirs) {
+    SCOPED_TRACE(dir.string());
+    const json meta = read_json(dir / "metadata.json");
+    EXPECT_EQ(meta["episode"], index);
+    EXPECT_TRUE(meta["expert_success"].get<bool>());
+    EXPECT_EQ(meta["width"], 96);
+    const int frames = meta["frames"];
+    const int steps = meta["steps"];
+    EXPECT_EQ(frames, steps + 1);
+    EXPECT_GT(steps, 30);
+    EXPECT_EQ(count_files(dir / "frames" / "raw"), static_cast<size_t>(frames));
+    EXPECT_EQ(count_files(dir / "frames" / "marked"), static_cast<size_t>(frames));
+    const cv::Mat img = cv::imread((dir / "frames" / "marked" / "0000.png").string());
+    EXPECT_EQ(img.cols, 96);
+    EXPECT_EQ(img.rows, 96);
+
+    const std::vector<json> trajectory = read_jsonl(dir / "trajectory.jsonl");
+    ASSERT_EQ(trajectory.size(), static_cast<size_t>(frames));
+    EXPECT_TRUE(trajectory.back()["action"].is_null());
+    EXPECT_EQ(trajectory.front()["action"].size(), 7u);
+    EXPECT_EQ(trajectory.back()["events"]["place_success"], true);
+    const std::vector<json> samples = read_jsonl(dir / "openvla_train.jsonl");
+    ASSERT_EQ(samples.size(), static_cast<size_t>(steps));
+    EXPECT_EQ(samples[0]["instruction"], std::string(spacevla::experiments::kAnchorInstruction));
+    EXPECT_EQ(samples[5]["action"], trajectory[5]["action"]);
+    EXPECT_TRUE(fs::exists(dir / samples[5]["image"].get<std::string>()));
+
+    // Anchors object-relative as stored; image-space masks per frame: both before the grasp event,
+    // only the place mask after it (the grasp anchor retired on the server).
+    const json ann = read_json(dir / "annotations.json");
+    EXPECT_EQ(ann["grasp_anchor"]["parent_object_id"], "object");
+    EXPECT_EQ(ann["place_anchor"]["parent_object_id"], "table");
+    ASSERT_EQ(ann["frames"].size(), static_cast<size_t>(frames));
+    int pre = 0, post = 0;
+    for (size_t k = 0; k < trajectory.size(); ++k) {
+      std::set<std::string> kinds;
+      for (const json& m : ann["frames"][k]["masks"]) kinds.insert(m["kind"].get<std::string>());
+      EXPECT_TRUE(kinds.count("PLACE")) << "frame " << k;
+      if (trajectory[k]["stage"] == "PRE_GRASP") {
+        ++pre;
+        EXPECT_TRUE(kinds.count("GRASP")) << "frame " << k;
+      } else {
+        ++post;
+        EXPECT_FALSE(kinds.count("GRASP")) << "frame " << k;
+      }
+    }
+    EXPECT_GT(pre, 10);
+    EXPECT_GT(post, 10);
+    if (std::binary_search(train.begin(), train.end(), index)) {
+      for (const json& s : samples) train_actions.push_back(s["action"].get<ex::ActionRow>());
+    }
+  }
+
+  // Dataset level: manifest, split files, statistics from the training split only.
+  const json manifest = read_json(fs::path(o.out_dir) / "dataset.json");
+  EXPECT_EQ(manifest["train_episodes"], 2);
+  EXPECT_EQ(manifest["val_episodes"], 1);
+  const std::vector<json> train_rows = read_jsonl(fs::path(o.out_dir) / "openvla_train.jsonl");
+  const std::vector<json> val_rows = read_jsonl(fs::path(o.out_dir) / "openvla_val.jsonl");
+  EXPECT_EQ(train_rows.size(), train_actions.size());
+  EXPECT_FALSE(val_rows.empty());
+  EXPECT_TRUE(fs::exists(fs::path(o.out_dir) / val_rows[0]["image"].get<std::string>()));
+  const json stats = read_json(fs::path(o.out_dir) / "dataset_statistics.json");
+  const ex::ActionStatistics expected = ex::compute_action_statistics(train_actions, 2);
+  const json& a = stats["spacevla_tabletop"]["action"];
+  for (int k = 0; k < 7; ++k) {
+    EXPECT_DOUBLE_EQ(a["mean"][k].get<double>(), expected.mean[k]);
+    EXPECT_DOUBLE_EQ(a["q99"][k].get<double>(), expected.q99[k]);
+  }
+  EXPECT_EQ(stats["spacevla_tabletop"]["num_transitions"], train_actions.size());
+  EXPECT_EQ(stats["spacevla_tabletop"]["num_trajectories"], 2);
+
+  // Interrupt: episode 1 lost, a half-written one left behind. The resume re-records only episode 1,
+  // identically (deterministic per seed), and leaves the others alone.
+  const std::string trajectory_1 = slurp(dirs[1] / "trajectory.jsonl");
+  const std::string png_1 = slurp(dirs[1] / "frames" / "marked" / "0010.png");
+  fs::remove_all(dirs[1]);
+  fs::create_directories(fs::path(o.out_dir) / ".episode_0001.partial" / "frames");
+  std::ofstream(fs::path(o.out_dir) / ".episode_0001.partial" / "trajectory.jsonl") << "{\"truncated";
+  const ex::CollectSummary second = ex::run_collect(o);
+  EXPECT_EQ(second.collected, 1);
+  EXPECT_EQ(second.resumed, 2);
+  EXPECT_FALSE(fs::exists(fs::path(o.out_dir) / ".episode_0001.partial"));
+  const std::map<int, fs::path> after = episode_dirs(o.out_dir);
+  ASSERT_EQ(after.size(), 3u);
+  EXPECT_EQ(after.at(0), dirs[0]);
+  EXPECT_EQ(after.at(2), dirs[2]);
+  EXPECT_EQ(slurp(after.at(1) / "trajectory.jsonl"), trajectory_1);
+  EXPECT_EQ(slurp(after.at(1) / "frames" / "marked" / "0010.png"), png_1);
+
+  // A resume with options that change the data is refused, naming the folder.
+  ex::CollectOptions other = o;
+  other.seed = 41;
+  try {
+    ex::run_collect(other);
+    FAIL() << "a different seed resumed into the same folder";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("other options"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Collect, NoAnchorBaselineWritesUnmarkedFramesAndItsInstruction) {
+  ex::CollectOptions o = small("noanchor", 1);
+  o.anchors = false;
+  o.workers = 1;
+  ex::run_collect(o);
+  const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
+  ASSERT_EQ(dirs.size(), 1u);
+  const fs::path dir = dirs.begin()->second;
+  EXPECT_EQ(slurp(dir / "frames" / "raw" / "0003.png"), slurp(dir / "frames" / "marked" / "0003.png"));
+  EXPECT_EQ(read_jsonl(dir / "openvla_train.jsonl")[0]["instruction"], std::string(spacevla::experiments::kNoAnchorInstruction));
+  EXPECT_TRUE(read_json(dir / "annotations.json")["grasp_anchor"].is_null());
+}
+
+TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
+  auto message = [](ex::CollectOptions o) {
+    try {
+      ex::run_collect(o);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  ex::CollectOptions o = small("bad", 1);
+  o.episodes = 0;
+  EXPECT_NE(message(o).find("--episodes"), std::string::npos);
+  o = small("bad", 1);
+  o.width = 4;
+  EXPECT_NE(message(o).find("--size"), std::string::npos);
+  o = small("bad", 1);
+  o.camera = "drone";
+  EXPECT_NE(message(o).find("drone"), std::string::npos);
+  o = small("bad", 1);
+  o.expert_step_m = 0.2;
+  EXPECT_NE(message(o).find("--expert-step"), std::string::npos);
+  o = small("bad", 1);
+  o.train_fraction = 1.5;
+  EXPECT_NE(message(o).find("--train-fraction"), std::string::npos);
+}
