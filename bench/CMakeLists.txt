@@ -10,3 +10,7 @@ target_compile_definitions(bench_render_masks_grpc PRIVATE SPACEVLA_ASSETS_DIR="
 add_executable(bench_sim bench_sim.cpp)
 target_link_libraries(bench_sim PRIVATE spacevla_sim spacevla_projection nlohmann_json::nlohmann_json)
 target_compile_definitions(bench_sim PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+
+add_executable(bench_collect bench_collect.cpp)
+target_link_libraries(bench_collect PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_collect PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
