@@ -48,6 +48,28 @@ int main(int argc, char** argv) {
   renderer.render(data.get(), camera, &frame);
   const auto shadow_us = time_us(steps, [&] { renderer.render(data.get(), camera, &frame); });
 
+  // Where the time could come from: multisampling (MuJoCo's offscreen default is 4x) and the noslip
+  // pass that keeps friction grasps from creeping.
+  nlohmann::json msaa = nlohmann::json::object();
+  for (int samples : {0, 2, 4}) {
+    sim_backend::RendererOptions mo;
+    mo.shadows = false;
+    mo.multisamples = samples;
+    sim_backend::Renderer r(model.get(), mo);
+    r.render(data.get(), camera, &frame);
+    msaa[std::to_string(samples)] = percentile(time_us(steps, [&] { r.render(data.get(), camera, &frame); }), 0.5);
+  }
+  nlohmann::json noslip = nlohmann::json::object();
+  for (int iterations : {0, 5}) {
+    sim_backend::MjDataPtr d2(mj_makeData(model.get()));
+    sim_backend::reset_to_home(model.get(), d2.get(), sim_backend::kTabletopReadyQ);
+    model->opt.noslip_iterations = iterations;
+    sim_backend::CartesianController c2(model.get(), d2.get());
+    c2.reset();
+    k = 0;
+    noslip[std::to_string(iterations)] = percentile(time_us(steps, [&] { c2.step(action()); }), 0.5);
+  }
+
   const double step_med = percentile(with_render_us, 0.5), control_med = percentile(control_us, 0.5);
   std::cout << nlohmann::json{{"benchmark", "sim_control_steps"},
                               {"image", "224x224 RGB, no shadows"},
@@ -61,6 +83,8 @@ int main(int argc, char** argv) {
                               {"render_224_no_shadows_median_us", percentile(plain_us, 0.5)},
                               {"render_224_shadows_median_us", percentile(shadow_us, 0.5)},
                               {"shadow_cost_ratio", percentile(shadow_us, 0.5) / percentile(plain_us, 0.5)},
+                              {"render_224_median_us_by_msaa_samples", msaa},
+                              {"control_median_us_by_noslip_iterations", noslip},
                               {"target_steps_per_s", 50}}
                    .dump(2)
             << std::endl;

@@ -127,7 +127,15 @@ RolloutResult run_expert_episode(sb::Simulator& sim, const sb::EpisodeConfig& co
   cv::Mat3b marked;
   v1::RenderMasksResponse masks;
   RolloutResult result;
+  const Eigen::Isometry3d T_world_object0 = obs->T_world_object;
   for (;;) {
+    if (obs->events.grasp_distance_m < 0) {  // the pads have not closed on the object yet
+      const Eigen::Isometry3d delta = T_world_object0.inverse() * obs->T_world_object;
+      if (delta.translation().norm() > kDisturbance_m ||
+          Eigen::AngleAxisd(delta.linear()).angle() > kDisturbance_rad) {
+        result.disturbed_before_grasp = true;
+      }
+    }
     if (marker) {
       marker->mark(*obs, &marked, &masks);
     } else {

@@ -79,7 +79,15 @@ struct RolloutResult {
   sim_backend::TaskEvents events;
   int steps = 0;            // actions executed
   std::string last_phase;
+  // The object was pushed (moved > kDisturbance_m or turned > kDisturbance_rad from its initial
+  // pose) before the pads closed on it, e.g. knocked over by the arm on its way: the task rules may
+  // still score the episode, but it is not a demonstration to learn from.
+  bool disturbed_before_grasp = false;
+  // A clean success: the task rules' full-task success and no disturbance before the grasp.
+  bool clean_success() const { return events.place_success && !disturbed_before_grasp; }
 };
+inline constexpr double kDisturbance_m = 0.01;
+inline constexpr double kDisturbance_rad = 0.1;
 
 // Runs one episode: sim.reset(config), marker->begin, then until the monitor says done or max_steps
 // actions: mark, act, call back, step. marker == nullptr: the no-anchor baseline (frames unmarked,

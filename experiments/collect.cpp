@@ -296,14 +296,16 @@ class Worker {
                      {"control_rate_hz", 10},
                      {"frames", frame_count},
                      {"steps", result.steps},
-                     {"expert_success", ev.place_success},
+                     {"expert_success", result.clean_success()},
+                     {"task_success", ev.place_success},
+                     {"object_disturbed_before_grasp", result.disturbed_before_grasp},
                      {"last_expert_phase", result.last_phase},
                      {"events", events_json(ev)},
                      {"action_convention",
                       "[dx dy dz droll dpitch dyaw gripper]: world-frame translation (m), extrinsic world RPY "
                       "about the tcp (rad), gripper 0 closed / 1 open"}};
     write_text(dir / "metadata.json", metadata.dump(2) + "\n");
-    return ev.place_success;
+    return result.clean_success();
   }
 
   const CollectOptions& options_;

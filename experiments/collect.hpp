@@ -3,7 +3,8 @@
 // For each episode index i in [0, N): the Simulator's randomized episode for seed base + i (object,
 // pose, grasp affordance, place spot; camera mode drawn from the seed unless fixed), run by the
 // scripted expert with its anchors on an anchor server (AnchorMarker: masks re-projected every step,
-// the grasp anchor retired at the grasp event). A failed demonstration is re-drawn with the next
+// the grasp anchor retired at the grasp event). A failed demonstration (the task rules' full-task
+// failure, or the object pushed before the grasp: RolloutResult::clean_success) is re-drawn with the next
 // attempt's seed (base + i + attempt * 2^32), up to max_attempts; so episode i is deterministic for a
 // base seed, whatever the worker count or how often the job was interrupted.
 //

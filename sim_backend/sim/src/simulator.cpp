@@ -166,6 +166,7 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
   render_options.height = config.height;
   render_options.gl_backend = options_.gl_backend;
   render_options.shadows = options_.shadows;
+  render_options.multisamples = options_.multisamples;
   renderer_.reset();  // one GL context at a time
   auto renderer = std::make_unique<Renderer>(model.get(), render_options);
   {

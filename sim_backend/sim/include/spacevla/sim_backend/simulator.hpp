@@ -45,6 +45,10 @@ struct SimOptions {
   std::string assets_dir = default_assets_dir();
   std::string gl_backend = "auto";
   bool shadows = false;          // shadows cost several times the frame (renderer.hpp)
+  // Offscreen MSAA samples. 0: on Mesa's llvmpipe 4x (MuJoCo's default) costs 2.4x the 224x224 frame
+  // (7.5 vs 3.1 ms, bench_sim), the difference between ~40 and ~60 control steps/s; edges alias by
+  // up to a pixel. -1: the model's default.
+  int multisamples = 0;
   double grasp_radius_m = 0.02;
   double place_radius_m = 0.03;
   double orbit_radius_m = 0.75;  // horizontal distance of the orbiting camera from the region centre
