@@ -39,14 +39,19 @@ int main(int argc, char** argv) {
   // Render cost alone, shadows off vs on.
   sim_backend::RendererOptions ro;
   ro.shadows = false;
+  ro.multisamples = 0;  // as the Simulator renders
   sim_backend::Renderer renderer(model.get(), ro);
   sim_backend::Frame frame;
   const auto camera = sim_backend::RenderCamera::model_camera(sim.indices().front_camera);
   renderer.render(data.get(), camera, &frame);
   const auto plain_us = time_us(steps, [&] { renderer.render(data.get(), camera, &frame); });
+  // The tabletop's lights cast no shadows (the Simulator renders without them): let them, for the
+  // price of shadows in this scene.
+  for (int i = 0; i < model->nlight; ++i) model->light_castshadow[i] = 1;
   renderer.set_shadows(true);
   renderer.render(data.get(), camera, &frame);
   const auto shadow_us = time_us(steps, [&] { renderer.render(data.get(), camera, &frame); });
+  for (int i = 0; i < model->nlight; ++i) model->light_castshadow[i] = 0;
 
   // Where the time could come from: multisampling (MuJoCo's offscreen default is 4x) and the noslip
   // pass that keeps friction grasps from creeping.
@@ -72,7 +77,7 @@ int main(int argc, char** argv) {
 
   const double step_med = percentile(with_render_us, 0.5), control_med = percentile(control_us, 0.5);
   std::cout << nlohmann::json{{"benchmark", "sim_control_steps"},
-                              {"image", "224x224 RGB, no shadows"},
+                              {"image", "224x224 RGB, no shadows, no MSAA (the Simulator's defaults)"},
                               {"baseline", "the same control steps without rendering"},
                               {"steps", steps},
                               {"gl_renderer", renderer.gl_renderer()},
