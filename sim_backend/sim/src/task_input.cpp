@@ -17,8 +17,8 @@ constexpr double kRayBack_m = 0.15;
 }  // namespace
 
 Eigen::Vector3d executed_grasp_point(const mjModel* m, const mjData* d, const TabletopIndices& idx,
-                                     const Eigen::Vector3d& p_world_midpoint) {
-  const Eigen::Vector3d z_tool = site_pose(d, idx.robot.tcp_site).linear().col(2);  // into the part
+                                     const Eigen::Vector3d& p_world_midpoint, const Eigen::Vector3d& z_world_tool) {
+  const Eigen::Vector3d z_tool = z_world_tool.normalized();
   const Eigen::Vector3d start = p_world_midpoint - kRayBack_m * z_tool;
   const mjtNum pnt[3] = {start.x(), start.y(), start.z()};
   const mjtNum vec[3] = {z_tool.x(), z_tool.y(), z_tool.z()};
@@ -58,7 +58,8 @@ TaskStepInput task_step_input(const mjModel* m, const mjData* d, const TabletopI
   in.right_pad_contact = pad_counts[1] > 0;
   if (in.left_pad_contact && in.right_pad_contact) {
     const Eigen::Vector3d midpoint = 0.5 * (pad_points[0] / pad_counts[0] + pad_points[1] / pad_counts[1]);
-    in.p_world_grasp_point = executed_grasp_point(m, d, idx, midpoint);
+    const Eigen::Vector3d z_tool = site_pose(d, idx.robot.tcp_site).linear().col(2);  // into the part
+    in.p_world_grasp_point = executed_grasp_point(m, d, idx, midpoint, z_tool);
   }
   return in;
 }

@@ -19,9 +19,9 @@ namespace spacevla::sim_backend {
 // d must have been through mj_forward / mj_step (contacts, xpos, xmat current).
 TaskStepInput task_step_input(const mjModel* m, const mjData* d, const TabletopIndices& idx);
 
-// Where the centre line through p_world_midpoint along the tcp's z axis enters the object's visual
-// mesh; p_world_midpoint when it misses.
+// Where the line through p_world_midpoint along z_world_tool (the tool's z, pointing into the part)
+// enters the object's visual mesh; p_world_midpoint when it misses.
 Eigen::Vector3d executed_grasp_point(const mjModel* m, const mjData* d, const TabletopIndices& idx,
-                                     const Eigen::Vector3d& p_world_midpoint);
+                                     const Eigen::Vector3d& p_world_midpoint, const Eigen::Vector3d& z_world_tool);
 
 }  // namespace spacevla::sim_backend
