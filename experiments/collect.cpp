@@ -185,7 +185,9 @@ class Worker {
  public:
   Worker(const CollectOptions& o, const std::string& address, int id)
       : options_(o), sim_(sim_options(o)), client_(address, o.token),
-        marker_(client_, "collect_w" + std::to_string(id), MarkerOptions{parse_mask_mode(o.mode), 0.5}) {}
+        // Scene ids carry the pid: two collects may share one --server.
+        marker_(client_, "collect_" + std::to_string(::getpid()) + "_w" + std::to_string(id),
+                MarkerOptions{parse_mask_mode(o.mode), 0.5}) {}
   ~Worker() {
     try {
       marker_.end();
