@@ -119,43 +119,17 @@ void AnchorMarker::end() {
 RolloutResult run_expert_episode(sb::Simulator& sim, const sb::EpisodeConfig& config, AnchorMarker* marker,
                                  const sb::ExpertConfig& expert_config, int max_steps,
                                  const std::function<void(const StepRecord&)>& on_step) {
-  const sb::SimObservation* obs = &sim.reset(config);
-  const sb::EpisodeInfo& episode = sim.episode();
-  if (marker) marker->begin(episode, sim);
-  const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), episode.affordance);
-  sb::ScriptedExpert expert(sim.model(), sim.indices(), grasp, episode.anchors.p_world_place, expert_config);
   cv::Mat3b marked;
   v1::RenderMasksResponse masks;
-  RolloutResult result;
-  const Eigen::Isometry3d T_world_object0 = obs->T_world_object;
-  for (;;) {
-    if (obs->events.grasp_distance_m < 0) {  // the pads have not closed on the object yet
-      const Eigen::Isometry3d delta = T_world_object0.inverse() * obs->T_world_object;
-      if (delta.translation().norm() > kDisturbance_m ||
-          Eigen::AngleAxisd(delta.linear()).angle() > kDisturbance_rad) {
-        result.disturbed_before_grasp = true;
-      }
-    }
-    if (marker) {
-      marker->mark(*obs, &marked, &masks);
+  return sb::rollout_expert(sim, config, expert_config, max_steps, [&](const sb::ExpertStep& step) {
+    if (!marker) {
+      marked = step.obs.frame.rgb;
     } else {
-      marked = obs->frame.rgb;
+      if (step.obs.step_index == 0) marker->begin(sim.episode(), sim);
+      marker->mark(step.obs, &marked, &masks);
     }
-    const bool last = obs->events.done || result.steps >= max_steps;
-    StepRecord record{*obs, marked, masks};
-    if (!last) {
-      record.action = expert.act(sim.data());
-      record.has_action = true;
-    }
-    record.expert_phase = expert.phase_name();
-    on_step(record);
-    if (last) break;
-    obs = &sim.step(record.action);
-    ++result.steps;
-  }
-  result.events = obs->events;
-  result.last_phase = expert.phase_name();
-  return result;
+    on_step(StepRecord{step.obs, marked, masks, step.action, step.has_action, step.expert_phase});
+  });
 }
 
 }  // namespace spacevla::experiments

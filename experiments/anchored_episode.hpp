@@ -9,9 +9,8 @@
 //                    reports the grasp done it sets the scene's stage to POST_GRASP, so the server
 //                    retires the grasp anchor and later frames carry only the place mask (paper §3.1).
 //   run_expert_episode
-//                    reset -> ScriptedExpert act -> Simulator step until the monitor says done or the
-//                    step limit, calling back with every observation, its marked frame and the action
-//                    taken from it.
+//                    the expert's episode loop (sim_backend/expert_rollout.hpp) with every
+//                    observation marked, calling back with it, its marked frame and the action taken.
 #pragma once
 
 #include <functional>
@@ -20,7 +19,7 @@
 #include <opencv2/core.hpp>
 
 #include "anchor_client.hpp"
-#include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/expert_rollout.hpp"
 #include "spacevla/sim_backend/simulator.hpp"
 
 namespace spacevla::experiments {
@@ -64,8 +63,8 @@ class AnchorMarker {
   bool first_frame_ = true;
 };
 
-// One control step as the callback sees it. `action` is what the expert returned for `obs` (and the
-// simulator then executed); on the final observation (done or step limit) has_action is false.
+// One control step as the callback sees it: the simulator's step (expert_rollout.hpp) plus the
+// marked frame and the server's mask annotations (empty without a marker).
 struct StepRecord {
   const sim_backend::SimObservation& obs;
   const cv::Mat3b& marked;
@@ -75,24 +74,11 @@ struct StepRecord {
   const char* expert_phase = "";
 };
 
-struct RolloutResult {
-  sim_backend::TaskEvents events;
-  int steps = 0;            // actions executed
-  std::string last_phase;
-  // The object was pushed (moved > kDisturbance_m or turned > kDisturbance_rad from its initial
-  // pose) before the pads closed on it, e.g. knocked over by the arm on its way: the task rules may
-  // still score the episode, but it is not a demonstration to learn from.
-  bool disturbed_before_grasp = false;
-  // A clean success: the task rules' full-task success and no disturbance before the grasp.
-  bool clean_success() const { return events.place_success && !disturbed_before_grasp; }
-};
-inline constexpr double kDisturbance_m = 0.01;
-inline constexpr double kDisturbance_rad = 0.1;
+using RolloutResult = sim_backend::ExpertRolloutResult;
 
-// Runs one episode: sim.reset(config), marker->begin, then until the monitor says done or max_steps
-// actions: mark, act, call back, step. marker == nullptr: the no-anchor baseline (frames unmarked,
-// StepRecord::masks empty). The marker's scene is left in place
-// (end() it, or reuse the marker: begin() replaces it).
+// sim_backend::rollout_expert with every observation marked: marker->begin after the reset, then
+// mark before each callback. marker == nullptr: the no-anchor baseline (frames unmarked, masks
+// empty). The marker's scene is left in place (end() it, or reuse the marker: begin() replaces it).
 RolloutResult run_expert_episode(sim_backend::Simulator& sim, const sim_backend::EpisodeConfig& config,
                                  AnchorMarker* marker, const sim_backend::ExpertConfig& expert_config,
                                  int max_steps, const std::function<void(const StepRecord&)>& on_step);

@@ -116,6 +116,8 @@ class Simulator {
   const SimObservation& step(const std::array<double, 7>& action) { return step(action.data(), action.size()); }
 
   const SimObservation& observation() const { return observation_; }
+  // What the controller did with the last step's action (clamping, IK error, re-anchoring).
+  const StepResult& last_step() const { return last_step_; }
   const EpisodeInfo& episode() const { return episode_; }
   bool has_episode() const { return data_ != nullptr; }
   const mjModel* model() const { return model_.get(); }
@@ -137,6 +139,7 @@ class Simulator {
   std::unique_ptr<Renderer> renderer_;
   TaskMonitor monitor_;
   SimObservation observation_;
+  StepResult last_step_;
   std::mt19937_64 camera_rng_;
   Eigen::Matrix<double, 6, 1> jitter_offset_ = Eigen::Matrix<double, 6, 1>::Zero();  // x y z, roll pitch yaw
   std::vector<std::array<double, 6>> camera_path_;  // scripted: eye + target per step
