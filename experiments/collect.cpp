@@ -302,6 +302,8 @@ class Worker {
                      {"task_success", ev.place_success},
                      {"object_disturbed_before_grasp", result.disturbed_before_grasp},
                      {"last_expert_phase", result.last_phase},
+                     {"max_contacts", result.max_contacts},
+                     {"max_constraint_rows", result.max_constraint_rows},
                      {"events", events_json(ev)},
                      {"action_convention",
                       "[dx dy dz droll dpitch dyaw gripper]: world-frame translation (m), extrinsic world RPY "

@@ -1,5 +1,7 @@
 #include "spacevla/sim_backend/expert_rollout.hpp"
 
+#include <algorithm>
+
 namespace spacevla::sim_backend {
 
 ExpertRolloutResult rollout_expert(Simulator& sim, const EpisodeConfig& config, const ExpertConfig& expert_config,
@@ -17,6 +19,8 @@ ExpertRolloutResult rollout_expert(Simulator& sim, const EpisodeConfig& config, 
         result.disturbed_before_grasp = true;
       }
     }
+    result.max_contacts = std::max(result.max_contacts, sim.data()->ncon);
+    result.max_constraint_rows = std::max(result.max_constraint_rows, sim.data()->nefc);
     const bool last = obs->events.done || result.steps >= max_steps;
     ExpertStep step{*obs};
     if (!last) {

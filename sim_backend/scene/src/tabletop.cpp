@@ -223,8 +223,11 @@ std::string tabletop_mjcf(const TabletopSpec& spec) {
   x << "  <option timestep=\"0.002\" integrator=\"implicit\" cone=\"elliptic\" impratio=\"10\" "
        "noslip_iterations=\"5\" gravity=\"0 0 -9.81\"/>\n";
   // MuJoCo 2.2 preallocates 100 contacts by default; a vessel resting on the table alone makes 64,
-  // and dropped contacts let objects tip over untouched. Room for a grasp of the pot with margin.
-  x << "  <size nconmax=\"1000\" njmax=\"4000\"/>\n";
+  // and dropped contacts let objects tip over untouched. Expert episodes peak at 96 contacts and 387
+  // constraint rows (collect's metadata.json: max_contacts, max_constraint_rows): 4x margin. Not
+  // more: mjData holds dense njmax x njmax matrices (efc_AR: 4000 rows were 128 MB per mjData, and
+  // the controller and the expert's rehearsals each make one), zeroed at every mj_makeData.
+  x << "  <size nconmax=\"400\" njmax=\"1600\"/>\n";
   x << "  <visual><headlight ambient=\"0.3 0.3 0.3\" diffuse=\"0.4 0.4 0.4\" specular=\"0.1 0.1 0.1\"/>"
        "<quality shadowsize=\"2048\"/></visual>\n";
   x << "  <include file=\"../robots/ur3_robot.xml\"/>\n";

@@ -34,6 +34,8 @@ struct ExpertRolloutResult {
   bool disturbed_before_grasp = false;
   int clamped_steps = 0;     // actions the controller had to clamp (the expert stays inside the limits)
   int reanchored_steps = 0;  // steps whose target the controller re-anchored (out of reach)
+  int max_contacts = 0;           // most contacts in any observed state (the model's nconmax bounds it)
+  int max_constraint_rows = 0;    // most constraint rows (njmax bounds them)
   bool clean_success() const { return events.place_success && !disturbed_before_grasp; }
 };
 
