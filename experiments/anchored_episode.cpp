@@ -25,6 +25,13 @@ pj::Isometry3d table_pose() {
 
 }  // namespace
 
+v1::MaskMode parse_mask_mode(const std::string& mode) {
+  if (mode == "decal") return v1::DECAL;
+  if (mode == "disk") return v1::DISK;
+  if (mode == "fixed") return v1::FIXED;
+  throw std::invalid_argument("--mode: '" + mode + "' is not decal, disk or fixed");
+}
+
 AnchorMarker::AnchorMarker(AnchorClient& client, std::string scene_id, MarkerOptions options)
     : client_(client), scene_id_(std::move(scene_id)), options_(options) {
   request_.set_scene_id(scene_id_);

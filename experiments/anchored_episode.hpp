@@ -29,6 +29,9 @@ inline constexpr const char* kAnchorInstruction =
     "Pick up the object by the green region and place it on the blue region.";
 inline constexpr const char* kNoAnchorInstruction = "Pick up the object and place it on the table.";
 
+// "decal" | "disk" | "fixed"; throws std::invalid_argument "--mode: ..." naming the accepted ones.
+v1::MaskMode parse_mask_mode(const std::string& name);
+
 struct MarkerOptions {
   v1::MaskMode mode = v1::DECAL;
   double alpha = 0.5;

@@ -133,13 +133,6 @@ json config_json(const CollectOptions& o) {
           {"expert_step_m", o.expert_step_m}, {"dataset_name", o.dataset_name}};
 }
 
-v1::MaskMode parse_mask_mode(const std::string& mode) {
-  if (mode == "decal") return v1::DECAL;
-  if (mode == "disk") return v1::DISK;
-  if (mode == "fixed") return v1::FIXED;
-  throw std::invalid_argument("--mode: '" + mode + "' is not decal, disk or fixed");
-}
-
 sb::CameraMotion camera_for(const std::string& camera, uint64_t seed) {
   if (camera != "random") return sb::parse_camera_motion(camera);
   static const sb::CameraMotion kChoices[] = {sb::CameraMotion::kStatic, sb::CameraMotion::kJitter,

@@ -1,8 +1,9 @@
 #include "demo.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstring>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -12,77 +13,223 @@
 #include <opencv2/imgproc.hpp>
 
 #include "anchor_client.hpp"
+#include "anchored_episode.hpp"
 #include "spacevla/anchor_server/service.hpp"
-#include "spacevla/projection/asset_catalog.hpp"
 #include "spacevla/projection/image_io.hpp"
-#include "spacevla/projection/preview.hpp"
-#include "spacevla/projection/ray_scene.hpp"
+#include "spacevla/projection/pose.hpp"
+#include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/simulator.hpp"
+#include "spacevla/sim_backend/tabletop.hpp"
 #include "spacevla/wire/convert.hpp"
 
 namespace spacevla::experiments {
 
 namespace fs = std::filesystem;
 namespace pj = spacevla::projection;
+namespace sb = spacevla::sim_backend;
+using json = nlohmann::json;
+using Stub = v1::AnchorService::Stub;
+using Clock = std::chrono::steady_clock;
 
 namespace {
 
-struct DemoObject {
-  const char* id;
-  const char* asset;
-  pj::Vector3d position;  // world, metres
-  double yaw_rad;
-  cv::Vec3b rgb;          // preview colour (never green or blue: those are the anchors')
+constexpr double kControlHz = 10.0;      // the simulator's control rate: the video's frame rate
+constexpr int kTileWidth = 320;          // contact-sheet tiles are scaled to this width
+constexpr int kCaptionPx = 22;           // caption strip under each tile
+constexpr int kSheetColumns = 4;
+// The orbiting camera: closer than the simulator's default orbit (0.75 m out, 0.45 m up, 20 s a turn),
+// so the 2 cm grasp decal is larger in the frame, and slower, so the ~8 s episode sweeps ~100 degrees
+// (front to the left side) instead of ending behind the arm.
+constexpr double kOrbitRadiusM = 0.60;
+constexpr double kOrbitHeightM = 0.42;
+constexpr double kOrbitPeriodS = 30.0;
+constexpr double kRayOffsetM = 0.001;    // the authoring ray passes this far beside the affordance point
+
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+sb::CameraMotion parse_camera(const std::string& camera) {
+  if (camera == "orbit") return sb::CameraMotion::kOrbit;
+  if (camera == "jitter") return sb::CameraMotion::kJitter;
+  if (camera == "static") return sb::CameraMotion::kStatic;
+  throw std::invalid_argument("--camera: '" + camera + "' is not orbit, jitter or static");
+}
+
+void validate(const DemoOptions& o) {
+  parse_mask_mode(o.mode);
+  parse_camera(o.camera);
+  if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1920) {
+    throw std::invalid_argument("--size: width and height must be in [16, 1920]");
+  }
+  if (o.max_steps < 1 || o.max_steps > 999) throw std::invalid_argument("--max-steps: must be in [1, 999]");
+  if (o.tiles < 1 || o.tiles > 48) throw std::invalid_argument("--tiles: must be in [1, 48]");
+  if (!(o.alpha > 0 && o.alpha <= 1)) throw std::invalid_argument("--alpha: must be in (0, 1]");
+  if (!(o.expert_step_m >= 0.005 && o.expert_step_m <= 0.04)) {
+    throw std::invalid_argument("--expert-step: must be in [0.005, 0.04] m");
+  }
+}
+
+void delete_scene(AnchorClient& client, const std::string& scene_id) {
+  v1::DeleteSceneRequest del;
+  del.set_scene_id(scene_id);
+  try {
+    client.call<v1::DeleteSceneRequest, v1::DeleteSceneResponse>("DeleteScene", &Stub::DeleteScene, del);
+  } catch (const RpcError& e) {
+    if (e.code != grpc::StatusCode::NOT_FOUND) throw;
+  }
+}
+
+pj::Vector3d vec(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+json vec_json(const pj::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+std::string fmt_vec(const pj::Vector3d& v) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(3) << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+  return s.str();
+}
+
+// An anchor authored by ray, next to the episode's explicit one.
+struct RayAuthored {
+  v1::Anchor anchor;
+  pj::Vector3d p_expected;
+  double deviation_m = 0;
 };
 
-// The tabletop: table top at world z = 0, its centre 0.40 m in front of the robot base.
-const DemoObject kObjects[] = {
-    {"table", "table", {0.40, 0.00, 0.0}, 0.0, {164, 124, 84}},
-    {"mug", "mug", {0.42, 0.08, 0.0}, 50.0 * M_PI / 180.0, {226, 214, 190}},
-    {"pot", "pot", {0.24, -0.13, 0.0}, 20.0 * M_PI / 180.0, {140, 140, 150}},
+// The XR user's way of authoring: in a scene holding the same table and object at the episode's start
+// pose, ray-cast a grasp anchor onto the affordance (a ray coming in along -approach from 25 cm out)
+// and a place anchor onto the table (straight down onto the place spot). The scene is deleted again:
+// the episode's own scene carries the runner's (explicit, object-relative) anchors.
+std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const std::string& scene_id,
+                                                  const sb::EpisodeInfo& episode,
+                                                  const pj::Isometry3d& T_world_object) {
+  delete_scene(client, scene_id);
+  v1::CreateSceneRequest create;
+  create.set_scene_id(scene_id);
+  v1::SceneObject* table = create.add_objects();
+  table->set_object_id("table");
+  table->set_asset("table");
+  wire::to_proto(pj::make_pose(pj::Vector3d(sb::kTableFramePos[0], sb::kTableFramePos[1], sb::kTableFramePos[2]),
+                               pj::Quaterniond::Identity()),
+                 table->mutable_t_world_object());
+  v1::SceneObject* object = create.add_objects();
+  object->set_object_id("object");
+  object->set_asset(episode.object);
+  wire::to_proto(T_world_object, object->mutable_t_world_object());
+  client.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
+
+  const pj::Isometry3d T_world_grasp = T_world_object * episode.T_object_grasp;
+  const pj::Vector3d p_grasp = T_world_grasp.translation();
+  const pj::Vector3d approach = T_world_grasp.linear().col(2);
+  RayAuthored grasp, place;
+  v1::CreateAnchorRequest req;
+  req.set_scene_id(scene_id);
+  req.set_kind(v1::GRASP);
+  req.set_radius_m(episode.anchors.grasp_radius_m);
+  req.set_author("demo (ray)");
+  // Like a controller's ray: in along -approach, a little (kRayOffsetM) to the side of the affordance
+  // point. (A ray exactly through the point can slip between the triangles sharing that vertex and hit
+  // the far wall of the handle tube instead.)
+  const pj::Vector3d side = approach.cross(pj::Vector3d::UnitZ()).norm() > 0.1
+                                ? pj::Vector3d(approach.cross(pj::Vector3d::UnitZ()).normalized())
+                                : pj::Vector3d(approach.cross(pj::Vector3d::UnitX()).normalized());
+  wire::to_proto(pj::Vector3d(p_grasp + 0.25 * approach + kRayOffsetM * side), req.mutable_ray()->mutable_origin_world());
+  wire::to_proto(pj::Vector3d(-approach), req.mutable_ray()->mutable_direction_world());
+  grasp.anchor = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
+  grasp.p_expected = p_grasp;
+
+  const pj::Vector3d p_place(episode.anchors.p_world_place.x(), episode.anchors.p_world_place.y(), sb::kTableTopZ);
+  req.set_kind(v1::PLACE);
+  req.set_radius_m(episode.anchors.place_radius_m);
+  wire::to_proto(pj::Vector3d(p_place + pj::Vector3d(0, 0, 0.6)), req.mutable_ray()->mutable_origin_world());
+  wire::to_proto(pj::Vector3d(0, 0, -1), req.mutable_ray()->mutable_direction_world());
+  place.anchor = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
+  place.p_expected = p_place;
+  delete_scene(client, scene_id);
+
+  for (RayAuthored* a : {&grasp, &place}) a->deviation_m = (vec(a->anchor.p_world()) - a->p_expected).norm();
+  return {grasp, place};
+}
+
+json mask_json(const v1::AnchorMask& m) {
+  return {{"pixel_count", m.pixel_count()},
+          {"visible_fraction", m.visible_fraction()},
+          {"occluded", m.occluded()},
+          {"centre_px", {m.centre_u(), m.centre_v()}},
+          {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}}};
+}
+
+json events_json(const sb::TaskEvents& e) {
+  return {{"grasp_done", e.grasp_done},   {"grasp_success", e.grasp_success},       {"released", e.released},
+          {"placed", e.placed},           {"place_success", e.place_success},       {"dropped", e.dropped},
+          {"timed_out", e.timed_out},     {"done", e.done},
+          {"grasp_distance_m", e.grasp_distance_m}, {"place_distance_m", e.place_distance_m}};
+}
+
+// One frame kept for the contact sheet: the tile (scaled, uncaptioned) and what its caption says.
+struct TileSource {
+  cv::Mat3b image;
+  int step = 0;
+  bool post_grasp = false;
+  std::string phase;
 };
 
-pj::Isometry3d pose_of(const DemoObject& o) {
-  return pj::make_pose(o.position, pj::Quaterniond(Eigen::AngleAxisd(o.yaw_rad, pj::Vector3d::UnitZ())));
+cv::Mat3b captioned(const TileSource& t) {
+  cv::Mat3b tile(t.image.rows + kCaptionPx, t.image.cols, cv::Vec3b(32, 32, 32));
+  t.image.copyTo(tile(cv::Rect(0, 0, t.image.cols, t.image.rows)));
+  const int baseline = tile.rows - 7;
+  const double font = 0.45;
+  const std::string step = "step " + std::to_string(t.step);
+  cv::putText(tile, step, cv::Point(6, baseline), cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(235, 235, 235), 1,
+              cv::LINE_AA);
+  // The stage in its anchor's colour (RGB): green while the grasp anchor is drawn, blue after.
+  const std::string stage = t.post_grasp ? "post-grasp" : "pre-grasp";
+  const cv::Scalar stage_rgb = t.post_grasp ? cv::Scalar(110, 160, 255) : cv::Scalar(90, 220, 90);
+  int x = 6 + cv::getTextSize(step, cv::FONT_HERSHEY_SIMPLEX, font, 1, nullptr).width + 12;
+  cv::putText(tile, stage, cv::Point(x, baseline), cv::FONT_HERSHEY_SIMPLEX, font, stage_rgb, 1, cv::LINE_AA);
+  x += cv::getTextSize(stage, cv::FONT_HERSHEY_SIMPLEX, font, 1, nullptr).width + 12;
+  cv::putText(tile, t.phase, cv::Point(x, baseline), cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(200, 200, 200), 1,
+              cv::LINE_AA);
+  return tile;
 }
 
-v1::ObjectState object_state(const DemoObject& o) {
-  v1::ObjectState s;
-  s.set_object_id(o.id);
-  wire::to_proto(pose_of(o), s.mutable_t_world_object());
-  return s;
+// `count` indices spread evenly over [0, n), the one nearest the first post-grasp frame moved onto it
+// so the sheet shows the grasp anchor's retirement.
+std::vector<int> pick_tiles(int n, int count, int first_post_grasp) {
+  count = std::min(count, n);
+  std::vector<int> picks;
+  for (int i = 0; i < count; ++i) {
+    picks.push_back(count == 1 ? 0 : static_cast<int>(std::lround(static_cast<double>(i) * (n - 1) / (count - 1))));
+  }
+  if (first_post_grasp >= 0 && count >= 3 &&
+      std::find(picks.begin(), picks.end(), first_post_grasp) == picks.end()) {
+    size_t best = 1;  // never the first or the last frame
+    for (size_t i = 1; i + 1 < picks.size(); ++i) {
+      if (std::abs(picks[i] - first_post_grasp) < std::abs(picks[best] - first_post_grasp)) best = i;
+    }
+    picks[best] = first_post_grasp;
+    std::sort(picks.begin(), picks.end());
+  }
+  return picks;
 }
 
-// The orbiting camera for frame i of n: circles the table centre, bobbing up and down.
-pj::Camera orbit_camera(int i, int n, int width, int height) {
-  const pj::Vector3d centre(0.36, -0.02, 0.05);
-  const double theta = 2.0 * M_PI * i / n - M_PI / 2;
-  const double radius = 0.52;
-  const pj::Vector3d eye = centre + pj::Vector3d(radius * std::cos(theta), radius * std::sin(theta),
-                                                 0.36 + 0.08 * std::sin(2.0 * theta));
-  pj::Camera camera;
-  const double f = 0.8 * width;
-  camera.intrinsics = pj::Intrinsics{width, height, f, f, 0.5 * width - 0.5, 0.5 * height - 0.5};
-  camera.T_world_cam = pj::look_at(eye, centre);
-  return camera;
-}
-
-v1::MaskMode parse_mode(const std::string& mode) {
-  if (mode == "decal") return v1::DECAL;
-  if (mode == "disk") return v1::DISK;
-  if (mode == "fixed") return v1::FIXED;
-  throw std::invalid_argument("--mode: '" + mode + "' is not decal, disk or fixed");
+cv::Mat3b sheet_with_title(const cv::Mat3b& grid, const std::string& title, bool ok) {
+  constexpr int kTitlePx = 30;
+  cv::Mat3b sheet(grid.rows + kTitlePx, grid.cols, cv::Vec3b(24, 24, 24));
+  grid.copyTo(sheet(cv::Rect(0, kTitlePx, grid.cols, grid.rows)));
+  cv::putText(sheet, title, cv::Point(8, 21), cv::FONT_HERSHEY_SIMPLEX, 0.55,
+              ok ? cv::Scalar(235, 235, 235) : cv::Scalar(255, 90, 90), 1, cv::LINE_AA);
+  return sheet;
 }
 
 }  // namespace
 
 int run_demo(const DemoOptions& options) {
-  const v1::MaskMode mode = parse_mode(options.mode);
-  if (options.frames < 1 || options.frames > 720) throw std::invalid_argument("--frames: must be in [1, 720]");
-  if (options.width < 16 || options.height < 16 || options.width > 4096 || options.height > 4096) {
-    throw std::invalid_argument("--size: width and height must be in [16, 4096]");
-  }
+  validate(options);
+  const auto t_start = Clock::now();
   fs::create_directories(options.out_dir);
-  for (const auto& entry : fs::directory_iterator(options.out_dir)) {
+  const fs::path out(options.out_dir);
+  for (const auto& entry : fs::directory_iterator(out)) {
     if (entry.path().filename().string().rfind("frame_", 0) == 0) fs::remove(entry.path());  // stale frames
   }
 
@@ -92,7 +239,7 @@ int run_demo(const DemoOptions& options) {
   std::string address = options.server;
   if (address.empty()) {
     anchor_server::EngineOptions engine_options;
-    engine_options.db_path = (fs::path(options.out_dir) / "anchors.db").string();
+    engine_options.db_path = (out / "anchors.db").string();
     engine_options.assets_dir = options.assets_dir;
     for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(engine_options.db_path + suffix);  // a fresh demo
     engine = std::make_unique<anchor_server::AnchorEngine>(engine_options);
@@ -101,154 +248,203 @@ int run_demo(const DemoOptions& options) {
     server = std::make_unique<anchor_server::AnchorServer>(*engine, config);
     address = "127.0.0.1:" + std::to_string(server->port());
     std::cout << "anchor server listening on " << address << " (db " << engine_options.db_path << ")\n";
+  } else {
+    std::cout << "anchor server " << address << "\n";
   }
   AnchorClient client(address, options.token);
-  using Stub = v1::AnchorService::Stub;
 
-  // 2. The scene, registered by asset name.
-  const std::string scene_id = "demo";
-  {
-    v1::DeleteSceneRequest del;
-    del.set_scene_id(scene_id);
-    try {
-      client.call<v1::DeleteSceneRequest, v1::DeleteSceneResponse>("DeleteScene", &Stub::DeleteScene, del);
-    } catch (const RpcError& e) {
-      if (e.code != grpc::StatusCode::NOT_FOUND) throw;
+  // 2. The simulator and the episode.
+  sb::SimOptions sim_options;
+  if (!options.assets_dir.empty()) sim_options.assets_dir = options.assets_dir;
+  sim_options.orbit_radius_m = kOrbitRadiusM;
+  sim_options.orbit_height_m = kOrbitHeightM;
+  sim_options.orbit_period_s = kOrbitPeriodS;
+  sb::Simulator sim(sim_options);
+  sb::EpisodeConfig config;
+  config.seed = options.seed;
+  config.object = options.object;
+  config.affordance = options.affordance;
+  config.camera_motion = parse_camera(options.camera);
+  config.width = options.width;
+  config.height = options.height;
+  sb::ExpertConfig expert;
+  expert.max_step_m = options.expert_step_m;
+  MarkerOptions marker_options;
+  marker_options.mode = parse_mask_mode(options.mode);
+  marker_options.alpha = options.alpha;
+  AnchorMarker marker(client, "demo", marker_options);
+
+  // 3. Outputs written per step.
+  const std::string video_path = (out / "demo.avi").string();
+  pj::VideoWriterRgb video(video_path, options.width, options.height, kControlHz);
+  const double tile_scale = static_cast<double>(kTileWidth) / options.width;
+  std::vector<TileSource> frames_for_sheet;
+  json frame_rows = json::array();
+  double render_ms_total = 0, render_ms_max = 0, step_ms_total = 0;
+  int rendered = 0, first_post_grasp = -1;
+  std::pair<RayAuthored, RayAuthored> authored;
+  cv::Mat3b marked;
+  v1::RenderMasksResponse masks;
+  auto t_step = Clock::now();
+
+  // The runner drives reset -> act -> step; each observation is marked here (the marker's scene,
+  // anchors and stage handling, timed per call) rather than inside the runner, so the demo can report
+  // what RenderMasks itself costs.
+  const RolloutResult result = run_expert_episode(sim, config, nullptr, expert, options.max_steps, [&](const StepRecord& r) {
+    const int k = r.obs.step_index;
+    if (k == 0) {
+      const sb::EpisodeInfo& episode = sim.episode();
+      std::cout << "episode: seed " << episode.seed << ", " << episode.object << " '" << episode.affordance << "', "
+                << options.camera << " camera, " << options.width << "x" << options.height << ", mode "
+                << options.mode << "; expert step " << options.expert_step_m << " m\n";
+      marker.begin(episode, sim);
+      authored = author_by_ray(client, "demo_authoring", episode, r.obs.T_world_object);
+      for (const auto* a : {&authored.first, &authored.second}) {
+        const v1::Anchor& explicit_anchor =
+            a->anchor.kind() == v1::GRASP ? marker.grasp_anchor() : marker.place_anchor();
+        std::cout << "  " << v1::AnchorKind_Name(a->anchor.kind()) << " anchor " << explicit_anchor.anchor_id()
+                  << " on '" << explicit_anchor.parent_object_id() << "' at " << fmt_vec(vec(explicit_anchor.p_world()))
+                  << " r=" << explicit_anchor.radius_m() << " m; authored by ray-cast onto '"
+                  << a->anchor.parent_object_id() << "': " << std::fixed << std::setprecision(1)
+                  << 1000 * a->deviation_m << " mm away\n"
+                  << std::defaultfloat;
+        if (a->deviation_m > kRayAuthoringToleranceM) {
+          throw std::runtime_error("ray-cast authoring of the " + v1::AnchorKind_Name(a->anchor.kind()) +
+                                   " anchor landed " + std::to_string(1000 * a->deviation_m) + " mm from the episode's (" +
+                                   fmt_vec(vec(a->anchor.p_world())) + " vs " + fmt_vec(a->p_expected) + ")");
+        }
+      }
+      t_step = Clock::now();
     }
-  }
-  v1::CreateSceneRequest create_scene;
-  create_scene.set_scene_id(scene_id);
-  for (const DemoObject& o : kObjects) {
-    v1::SceneObject* so = create_scene.add_objects();
-    so->set_object_id(o.id);
-    so->set_asset(o.asset);
-    wire::to_proto(pose_of(o), so->mutable_t_world_object());
-  }
-  client.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create_scene);
-  std::cout << "scene '" << scene_id << "': table, mug, pot\n";
+    const double step_ms = ms_since(t_step);  // expert + simulate + render this observation (0 for the reset's)
+    if (k > 0) step_ms_total += step_ms;
+    const auto t0 = Clock::now();
+    marker.mark(r.obs, &marked, &masks);
+    const double render_ms = ms_since(t0);
+    render_ms_total += render_ms;
+    render_ms_max = std::max(render_ms_max, render_ms);
+    ++rendered;
+    const bool post_grasp = masks.stage() == v1::POST_GRASP;
+    if (post_grasp && first_post_grasp < 0) first_post_grasp = k;
 
-  // 3. Anchors by ray-casting from scripted rays: at the mug handle, and straight down onto the table.
-  const pj::AssetCatalog catalog(options.assets_dir);
-  const pj::GraspAffordance& handle = catalog.object("mug").grasp("handle");
-  const pj::Isometry3d T_world_mug = pose_of(kObjects[1]);
-  const pj::Vector3d handle_world = T_world_mug * handle.p_object;
-  const pj::Vector3d approach_world = T_world_mug.linear() * handle.approach_object;
-  v1::CreateAnchorRequest grasp_req;
-  grasp_req.set_scene_id(scene_id);
-  grasp_req.set_kind(v1::GRASP);
-  grasp_req.set_radius_m(options.grasp_radius_m);
-  grasp_req.set_author("demo");
-  wire::to_proto(pj::Vector3d(handle_world + 0.25 * approach_world), grasp_req.mutable_ray()->mutable_origin_world());
-  wire::to_proto(pj::Vector3d(-approach_world), grasp_req.mutable_ray()->mutable_direction_world());
-  const v1::Anchor grasp = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, grasp_req);
-
-  v1::CreateAnchorRequest place_req;
-  place_req.set_scene_id(scene_id);
-  place_req.set_kind(v1::PLACE);
-  place_req.set_radius_m(options.place_radius_m);
-  place_req.set_author("demo");
-  wire::to_proto(pj::Vector3d(0.52, -0.16, 0.6), place_req.mutable_ray()->mutable_origin_world());
-  wire::to_proto(pj::Vector3d(0, 0, -1), place_req.mutable_ray()->mutable_direction_world());
-  const v1::Anchor place = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, place_req);
-  auto describe = [](const v1::Anchor& a) {
-    std::ostringstream s;
-    s << std::fixed << std::setprecision(3) << v1::AnchorKind_Name(a.kind()) << " anchor " << a.anchor_id() << " on '"
-      << (a.parent_object_id().empty() ? "world" : a.parent_object_id()) << "' at world (" << a.p_world().x() << ", "
-      << a.p_world().y() << ", " << a.p_world().z() << ") r=" << a.radius_m() << " m";
-    return s.str();
-  };
-  std::cout << describe(grasp) << "\n" << describe(place) << "\n";
-
-  // 4. The base frames: a shaded ray-cast preview of the same scene (until the simulator renders).
-  pj::MeshCache meshes;
-  pj::RayScene preview_scene;
-  std::vector<cv::Vec3b> colours;
-  for (const DemoObject& o : kObjects) {
-    preview_scene.add_object(o.id, meshes.from_file(catalog.object(o.asset).mesh_path, 1.0), pose_of(o));
-    colours.push_back(o.rgb);
-  }
-  preview_scene.commit();
-
-  // 5. The orbit: per frame, masks re-projected for the new camera and composited by the server.
-  nlohmann::json summary = nlohmann::json::array();
-  std::vector<cv::Mat3b> tiles;
-  const int retire_at = options.frames >= 3 ? (2 * options.frames) / 3 : options.frames;
-  cv::Mat3b base;
-  double rpc_ms_total = 0;
-  std::cout << "rendering " << options.frames << " frames " << options.width << "x" << options.height << ", mode "
-            << options.mode << " -> " << options.out_dir << "\n";
-  for (int i = 0; i < options.frames; ++i) {
-    if (i == retire_at) {
-      v1::SetStageRequest stage;
-      stage.set_scene_id(scene_id);
-      stage.set_stage(v1::POST_GRASP);
-      client.call<v1::SetStageRequest, v1::Scene>("SetStage", &Stub::SetStage, stage);
-      std::cout << "stage POST_GRASP: grasp anchor retired, only the place anchor is drawn\n";
-    }
-    const pj::Camera camera = orbit_camera(i, options.frames, options.width, options.height);
-    pj::render_preview(preview_scene, camera, colours, &base);
-
-    v1::RenderMasksRequest req;
-    req.set_scene_id(scene_id);
-    wire::to_proto(camera, req.mutable_camera());
-    for (const DemoObject& o : kObjects) *req.add_object_poses() = object_state(o);
-    req.set_mode(mode);
-    req.mutable_overlay()->set_alpha(options.alpha);
-    v1::Image* rgb = req.mutable_rgb();
-    rgb->set_width(static_cast<uint32_t>(options.width));
-    rgb->set_height(static_cast<uint32_t>(options.height));
-    rgb->set_encoding(v1::Image::RAW_RGB8);
-    rgb->set_data(reinterpret_cast<const char*>(base.data), base.total() * 3);
-    const auto t0 = std::chrono::steady_clock::now();
-    const v1::RenderMasksResponse resp =
-        client.call<v1::RenderMasksRequest, v1::RenderMasksResponse>("RenderMasks", &Stub::RenderMasks, req);
-    const double rpc_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    rpc_ms_total += rpc_ms;
-
-    cv::Mat3b frame(options.height, options.width);
-    std::memcpy(frame.data, resp.composited().data().data(), frame.total() * 3);
     char name[32];
-    std::snprintf(name, sizeof name, "frame_%03d.png", i);
-    pj::write_png_rgb((fs::path(options.out_dir) / name).string(), frame);
+    std::snprintf(name, sizeof name, "frame_%03d.png", k);
+    pj::write_png_rgb((out / name).string(), marked);
+    video.write(marked);
+    TileSource tile{cv::Mat3b(), k, post_grasp, r.expert_phase};
+    cv::resize(marked, tile.image, cv::Size(), tile_scale, tile_scale, tile_scale < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+    frames_for_sheet.push_back(std::move(tile));
 
-    nlohmann::json row = {{"frame", i}, {"stage", v1::TaskStage_Name(resp.stage())}, {"rpc_ms", rpc_ms}};
+    json row = {{"step", k},
+                {"time_s", r.obs.time_s},
+                {"stage", v1::TaskStage_Name(masks.stage())},
+                {"expert_phase", r.expert_phase},
+                {"gripper_opening", r.obs.gripper_opening},
+                {"object_z_m", r.obs.T_world_object.translation().z()},
+                {"render_masks_ms", render_ms}};
     std::ostringstream line;
-    line << std::fixed << std::setprecision(2) << "frame " << std::setw(3) << i << "  rpc " << std::setw(6) << rpc_ms
-         << " ms";
-    for (const v1::AnchorMask& m : resp.masks()) {
+    line << std::fixed << std::setprecision(2) << "step " << std::setw(3) << k << "  " << std::setw(10) << std::left
+         << r.expert_phase << std::right << (post_grasp ? " post-grasp" : " pre-grasp ") << "  sim+render " << std::setw(6)
+         << step_ms << " ms  masks " << std::setw(5) << render_ms << " ms";
+    for (const v1::AnchorMask& m : masks.masks()) {
       const std::string kind = m.kind() == v1::GRASP ? "grasp" : "place";
-      line << "  " << kind << ": " << std::setw(5) << m.pixel_count() << " px vis " << m.visible_fraction()
-           << (m.occluded() ? " (centre occluded)" : "");
-      row[kind] = {{"pixel_count", m.pixel_count()},
-                   {"visible_fraction", m.visible_fraction()},
-                   {"occluded", m.occluded()},
-                   {"centre_px", {m.centre_u(), m.centre_v()}},
-                   {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}}};
+      line << "  " << kind << " " << std::setw(5) << m.pixel_count() << " px vis " << m.visible_fraction()
+           << (m.occluded() ? " (occl)" : "");
+      row[kind] = mask_json(m);
     }
-    std::cout << line.str() << std::endl;
-    summary.push_back(row);
-    cv::Mat3b tile;
-    const double scale = 240.0 / std::max(options.width, options.height);
-    cv::resize(frame, tile, cv::Size(), scale, scale, cv::INTER_AREA);
-    // Caption: frame index and stage, so the sheet reads without the log.
-    const std::string caption = "#" + std::to_string(i) + (resp.stage() == v1::POST_GRASP ? "  post-grasp" : "  pre-grasp");
-    cv::putText(tile, caption, cv::Point(6, 16), cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(20, 20, 20), 1, cv::LINE_AA);
-    tiles.push_back(tile);
-  }
+    if (!options.quiet) std::cout << line.str() << std::endl;
+    frame_rows.push_back(std::move(row));
+    t_step = Clock::now();
+  });
+  video.close();
 
-  const std::string sheet_path = (fs::path(options.out_dir) / "contact_sheet.png").string();
-  pj::write_png_rgb(sheet_path, pj::contact_sheet(tiles, std::min(6, options.frames)));
-  std::ofstream(fs::path(options.out_dir) / "summary.json")
-      << nlohmann::json{{"mode", options.mode},
-                        {"width", options.width},
-                        {"height", options.height},
-                        {"grasp_anchor", grasp.anchor_id()},
-                        {"place_anchor", place.anchor_id()},
-                        {"frames", summary}}
-             .dump(2)
-      << "\n";
-  std::cout << "wrote " << options.frames << " frames, " << sheet_path << " and summary.json; mean RenderMasks "
-            << std::fixed << std::setprecision(2) << rpc_ms_total / options.frames << " ms\n";
+  const sb::TaskEvents& ev = result.events;
+  const bool ok = ev.grasp_success && ev.place_success;
+  const int n = static_cast<int>(frames_for_sheet.size());
+
+  // 4. The contact sheet: tiles spread over the episode, captioned with step, stage and expert phase.
+  std::vector<cv::Mat3b> tiles;
+  for (int i : pick_tiles(n, options.tiles, first_post_grasp)) tiles.push_back(captioned(frames_for_sheet[i]));
+  std::ostringstream title;
+  const sb::EpisodeInfo& episode = sim.episode();
+  title << "SpaceVLA demo: " << episode.object << " " << episode.affordance << ", seed " << episode.seed << ", "
+        << options.camera << " camera, " << options.mode << " masks - " << result.steps << " steps: "
+        << (ok ? "grasp + place success" : "TASK FAILED");
+  const std::string sheet_path = (out / "contact_sheet.png").string();
+  const cv::Mat3b sheet =
+      sheet_with_title(pj::contact_sheet(tiles, std::min<int>(kSheetColumns, static_cast<int>(tiles.size()))),
+                       title.str(), ok);
+  pj::write_png_rgb(sheet_path, sheet);
+
+  // 5. summary.json
+  const double wall_s = ms_since(t_start) / 1000;
+  json anchors = json::object();
+  for (const auto* a : {&authored.first, &authored.second}) {
+    const bool grasp = a->anchor.kind() == v1::GRASP;
+    const v1::Anchor& e = grasp ? marker.grasp_anchor() : marker.place_anchor();
+    anchors[grasp ? "grasp" : "place"] = {{"anchor_id", e.anchor_id()},
+                                          {"parent_object_id", e.parent_object_id()},
+                                          {"p_world", vec_json(vec(e.p_world()))},
+                                          {"radius_m", e.radius_m()},
+                                          {"ray_authored_p_world", vec_json(vec(a->anchor.p_world()))},
+                                          {"ray_authored_parent_object_id", a->anchor.parent_object_id()},
+                                          {"ray_authoring_deviation_m", a->deviation_m}};
+  }
+  json summary = {
+      {"episode",
+       {{"seed", episode.seed},
+        {"object", episode.object},
+        {"affordance", episode.affordance},
+        {"camera", options.camera},
+        {"width", options.width},
+        {"height", options.height},
+        {"mode", options.mode},
+        {"alpha", options.alpha},
+        {"max_steps", options.max_steps},
+        {"expert_step_m", options.expert_step_m},
+        {"control_hz", kControlHz}}},
+      {"anchors", anchors},
+      {"outcome",
+       {{"success", ok},
+        {"steps", result.steps},
+        {"frames", n},
+        {"last_expert_phase", result.last_phase},
+        {"first_post_grasp_step", first_post_grasp},
+        {"events", events_json(ev)}}},
+      {"timing",
+       {{"wall_s", wall_s},
+        {"mean_render_masks_ms", rendered ? render_ms_total / rendered : 0.0},
+        {"max_render_masks_ms", render_ms_max},
+        {"mean_expert_sim_render_ms", result.steps ? step_ms_total / result.steps : 0.0}}},
+      {"files",
+       {{"frames", "frame_%03d.png"},
+        {"video", "demo.avi"},
+        {"video_fourcc", "MJPG"},
+        {"video_frames", video.frames_written()},
+        {"video_fps", kControlHz},
+        {"contact_sheet", "contact_sheet.png"},
+        {"contact_sheet_tiles", tiles.size()},
+        {"contact_sheet_size", {sheet.cols, sheet.rows}}}},
+      {"frames", frame_rows}};
+  std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
+
+  std::cout << std::fixed << std::setprecision(3) << "outcome: grasp " << (ev.grasp_success ? "success" : "FAILED")
+            << " (grasp point " << 1000 * ev.grasp_distance_m << " mm from the anchor centre), place "
+            << (ev.place_success ? "success" : "FAILED") << " (object centre " << 1000 * ev.place_distance_m
+            << " mm from the place anchor) after " << result.steps << " steps, last phase " << result.last_phase << "\n"
+            << std::setprecision(2) << "wrote " << n << " frames, " << video_path << " (" << video.frames_written()
+            << " frames, MJPG, " << kControlHz << " fps), " << sheet_path << " and summary.json in " << wall_s
+            << " s; mean RenderMasks " << (rendered ? render_ms_total / rendered : 0.0) << " ms\n";
+  if (!ok) {
+    std::cerr << "spacevla demo: the expert failed the demo episode (seed " << episode.seed << ", " << episode.object
+              << " '" << episode.affordance << "'): grasp_done=" << ev.grasp_done
+              << " grasp_success=" << ev.grasp_success << " placed=" << ev.placed
+              << " place_success=" << ev.place_success << " dropped=" << ev.dropped << " timed_out=" << ev.timed_out
+              << ", " << result.steps << " of at most " << options.max_steps << " steps"
+              << (ev.done ? "" : " (step limit reached)") << ", last phase " << result.last_phase << "; the outputs in "
+              << options.out_dir << " show the failed episode\n";
+    return kDemoExitTaskFailed;
+  }
   return 0;
 }
 

@@ -18,22 +18,41 @@ int main(int argc, char** argv) {
   DemoOptions demo;
   demo.assets_dir = SPACEVLA_ASSETS_DIR;
   std::vector<int> size{demo.width, demo.height};
+  bool demo_quiet = false;
   CLI::App* demo_cmd = app.add_subcommand(
-      "demo", "anchor server + tabletop scene + ray-cast anchors, masks for an orbiting camera -> PNGs and a contact sheet");
+      "demo",
+      "one MuJoCo pick-and-place by the scripted expert under an orbiting camera, its grasp (green) and place "
+      "(blue) anchors re-projected by the anchor server into every frame; the grasp anchor, authored by ray-cast "
+      "and checked against the episode's, is retired at the grasp. Writes to --out: frame_XXX.png, demo.avi "
+      "(MJPG, 10 fps), contact_sheet.png, summary.json. Exits 3 if the expert fails the task");
   demo_cmd->add_option("--out", demo.out_dir, "output folder")->capture_default_str();
-  demo_cmd->add_option("--frames", demo.frames, "frames around the orbit")->capture_default_str();
   demo_cmd->add_option("--size", size, "image width height, pixels")->expected(2)->capture_default_str();
   demo_cmd->add_option("--mode", demo.mode, "mask mode: decal (occlusion-aware), disk, or fixed (the paper's baseline)")
       ->check(CLI::IsMember({"decal", "disk", "fixed"}))
       ->capture_default_str();
+  demo_cmd->add_option("--camera", demo.camera, "camera: orbit (circles the table), jitter (hand-held), static")
+      ->check(CLI::IsMember({"orbit", "jitter", "static"}))
+      ->capture_default_str();
+  demo_cmd->add_option("--seed", demo.seed, "episode seed (object pose, place spot)")->capture_default_str();
+  demo_cmd->add_option("--object", demo.object, "object: mug, pot, thermos, saucepan; empty = from the seed")
+      ->capture_default_str();
+  demo_cmd->add_option("--affordance", demo.affordance, "grasp affordance of the object (assets/objects.json); "
+                       "empty = from the seed")->capture_default_str();
+  demo_cmd->add_option("--max-steps", demo.max_steps, "control steps at most (10 Hz); the expert must finish within")
+      ->capture_default_str();
+  demo_cmd->add_option("--expert-step", demo.expert_step_m, "expert translation per step, metres")
+      ->capture_default_str();
+  demo_cmd->add_option("--tiles", demo.tiles, "contact-sheet tiles across the episode")->capture_default_str();
   demo_cmd->add_option("--alpha", demo.alpha, "anchor colour blend weight in (0, 1]")->capture_default_str();
   demo_cmd->add_option("--server", demo.server, "use a running anchor server (host:port) instead of starting one");
   demo_cmd->add_option("--token", demo.token, "bearer token for --server")->envname("SPACEVLA_TOKEN");
   demo_cmd->add_option("--assets", demo.assets_dir, "asset folder")->capture_default_str();
+  demo_cmd->add_flag("--quiet", demo_quiet, "no per-step lines");
   demo_cmd->callback([&] {
     demo.width = size[0];
     demo.height = size[1];
-    run_demo(demo);
+    demo.quiet = demo_quiet;
+    if (const int rc = run_demo(demo); rc != 0) throw CLI::RuntimeError(rc);  // message already on stderr
   });
 
   add_anchors_command(app);

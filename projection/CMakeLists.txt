@@ -12,7 +12,7 @@ add_library(spacevla_projection STATIC
 target_include_directories(spacevla_projection PUBLIC include)
 target_link_libraries(spacevla_projection
   PUBLIC Eigen3::Eigen embree opencv_core
-  PRIVATE assimp::assimp opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json)
+  PRIVATE assimp::assimp opencv_imgproc opencv_imgcodecs opencv_videoio nlohmann_json::nlohmann_json)
 # sqrt without errno lets the per-pixel lane set-up of the DECAL masks vectorise (nothing here reads
 # errno).
 target_compile_options(spacevla_projection PRIVATE -fno-math-errno)

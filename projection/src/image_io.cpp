@@ -2,6 +2,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <stdexcept>
 
 namespace spacevla::projection {
@@ -60,6 +61,47 @@ cv::Mat3b contact_sheet(const std::vector<cv::Mat3b>& tiles, int columns, int ga
     tiles[i].copyTo(sheet(cv::Rect(gap_px + c * (w + gap_px), gap_px + r * (h + gap_px), w, h)));
   }
   return sheet;
+}
+
+VideoWriterRgb::VideoWriterRgb(const std::string& path, int width, int height, double fps, const std::string& fourcc)
+    : writer_(std::make_unique<cv::VideoWriter>()), path_(path), size_(width, height) {
+  if (width <= 0 || height <= 0) throw std::invalid_argument("video '" + path + "': bad frame size");
+  if (!(fps > 0)) throw std::invalid_argument("video '" + path + "': fps must be positive");
+  if (fourcc.size() != 4) throw std::invalid_argument("video '" + path + "': fourcc must be 4 characters");
+  bool ok = false;
+  try {
+    ok = writer_->open(path, cv::VideoWriter::fourcc(fourcc[0], fourcc[1], fourcc[2], fourcc[3]), fps, size_, true);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot open video '" + path + "' (" + fourcc + "): " + e.what());
+  }
+  if (!ok || !writer_->isOpened()) {
+    throw std::runtime_error("cannot open video '" + path + "' for writing with codec " + fourcc);
+  }
+}
+
+VideoWriterRgb::~VideoWriterRgb() {
+  try {
+    close();
+  } catch (...) {  // a destructor must not throw; close() explicitly to see errors
+  }
+}
+
+void VideoWriterRgb::write(const cv::Mat3b& rgb) {
+  if (!writer_) throw std::logic_error("video '" + path_ + "': write after close");
+  if (rgb.size() != size_) {
+    throw std::invalid_argument("video '" + path_ + "': frame is " + std::to_string(rgb.cols) + "x" +
+                                std::to_string(rgb.rows) + ", expected " + std::to_string(size_.width) + "x" +
+                                std::to_string(size_.height));
+  }
+  cv::cvtColor(rgb, bgr_, cv::COLOR_RGB2BGR);
+  writer_->write(bgr_);
+  ++frames_;
+}
+
+void VideoWriterRgb::close() {
+  if (!writer_) return;
+  writer_->release();
+  writer_.reset();
 }
 
 }  // namespace spacevla::projection

@@ -1,19 +1,21 @@
 add_executable(experiments_tests demo_test.cpp)
 target_link_libraries(experiments_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json
-  opencv_imgcodecs)
+  opencv_imgcodecs opencv_videoio)
 target_compile_definitions(experiments_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
 gtest_discover_tests(experiments_tests DISCOVERY_TIMEOUT 60)
 
 # collect: real expert episodes into the paper's dataset layout (anchor server on loopback).
 add_executable(collect_tests collect_test.cpp)
 target_link_libraries(collect_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json
-  opencv_imgcodecs)
+  opencv_imgcodecs opencv_videoio)
 target_compile_definitions(collect_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
 gtest_discover_tests(collect_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
 # The command line as a user types it.
 add_test(NAME spacevla_cli_help COMMAND spacevla --help)
-add_test(NAME spacevla_cli_demo_short COMMAND spacevla demo --frames 3 --size 96 72
+add_test(NAME spacevla_cli_demo_help COMMAND spacevla demo --help)
+set_tests_properties(spacevla_cli_demo_help PROPERTIES PASS_REGULAR_EXPRESSION "demo.avi.*--max-steps")
+add_test(NAME spacevla_cli_demo_small COMMAND spacevla demo --size 96 72 --quiet
   --out ${CMAKE_CURRENT_BINARY_DIR}/cli_demo)
 add_test(NAME spacevla_cli_rejects_bad_mode COMMAND spacevla demo --mode sparkles)
 set_tests_properties(spacevla_cli_rejects_bad_mode PROPERTIES WILL_FAIL TRUE)

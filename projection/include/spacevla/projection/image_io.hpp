@@ -2,8 +2,13 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <memory>
 #include <string>
 #include <vector>
+
+namespace cv {
+class VideoWriter;
+}
 
 namespace spacevla::projection {
 
@@ -15,5 +20,31 @@ cv::Mat3b decode_png_rgb(const std::string& bytes);
 
 // A grid of equally sized RGB tiles, `columns` wide, with a `gap_px` dark border.
 cv::Mat3b contact_sheet(const std::vector<cv::Mat3b>& tiles, int columns, int gap_px = 4);
+
+// RGB frames into a video file through OpenCV's VideoWriter (which takes BGR). The default codec,
+// Motion-JPEG in AVI ("MJPG", file name *.avi), is OpenCV's own built-in writer: it needs no FFmpeg or
+// GStreamer, so it works wherever OpenCV does. Every frame must have the size given here.
+class VideoWriterRgb {
+ public:
+  // Throws std::runtime_error (naming the path) when the file cannot be opened for this codec.
+  VideoWriterRgb(const std::string& path, int width, int height, double fps, const std::string& fourcc = "MJPG");
+  ~VideoWriterRgb();  // closes the file
+  VideoWriterRgb(const VideoWriterRgb&) = delete;
+  VideoWriterRgb& operator=(const VideoWriterRgb&) = delete;
+
+  // Throws std::invalid_argument for a frame of another size, std::logic_error after close().
+  void write(const cv::Mat3b& rgb);
+  // Finishes the file (writes the index); safe to call twice.
+  void close();
+  int frames_written() const { return frames_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::unique_ptr<cv::VideoWriter> writer_;
+  std::string path_;
+  cv::Size size_;
+  int frames_ = 0;
+  cv::Mat bgr_;  // reused conversion buffer
+};
 
 }  // namespace spacevla::projection
