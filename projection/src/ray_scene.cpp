@@ -27,6 +27,9 @@ RTCScene RayScene::mesh_scene(const std::shared_ptr<const TriMesh>& mesh) {
   if (it != mesh_scenes_.end()) return it->second;
   RTCScene scene = rtcNewScene(device_);
   rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);  // built once, traced every step
+  // Watertight: rays through shared edges and vertices (a mesh's own affordance points are
+  // vertices) must hit, not slip between triangles (Embree's default fast mode lets them).
+  rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
   RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
   // Embree reads vertices with 16-byte loads: the buffer needs one float of padding at the end.
   auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,

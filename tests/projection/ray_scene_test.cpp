@@ -81,6 +81,38 @@ TEST(RayScene, BoxHitsAtTheAnalyticDistanceWithTheFaceNormal) {
   EXPECT_GT(checked, 1500);
 }
 
+// Rays aimed exactly at shared edges and vertices (where an authoring ray at a mesh's own
+// affordance point lands) must not slip between the triangles: watertight traversal.
+TEST(RayScene, RaysThroughEdgesAndVerticesDoNotSlipThrough) {
+  std::mt19937_64 rng(7);
+  const Vector3d lo(-0.1, -0.1, -0.1), hi(0.1, 0.1, 0.1);
+  RayScene scene;
+  scene.add_object("box", share(make_box(lo.cast<float>(), hi.cast<float>())), Isometry3d::Identity());
+  scene.commit();
+  int misses = 0, tried = 0;
+  for (int i = 0; i < 4000; ++i) {
+    // A point on an edge of the box (two coordinates at a bound), or a corner (three).
+    Vector3d p;
+    for (int k = 0; k < 3; ++k) p[k] = uniform(rng, lo[k], hi[k]);
+    const int free_axis = i % 4 == 3 ? -1 : i % 3;
+    for (int k = 0; k < 3; ++k) {
+      if (k != free_axis) p[k] = (rng() & 1) ? hi[k] : lo[k];
+    }
+    // Enter towards the box centre, from a random distance, jittered direction.
+    Vector3d dir = (-p).normalized() + 0.3 * random_unit(rng);
+    dir.normalize();
+    if (dir.dot(-p.normalized()) < 0.8) continue;
+    const double s = uniform(rng, 0.1, 1.0);
+    // Float-exact: the hit test runs in float, so aim with float-representable numbers.
+    const Vector3d origin = (p - s * dir).cast<float>().cast<double>();
+    const RayHit hit = scene.cast(origin, (p - origin).normalized());
+    ++tried;
+    if (!hit.hit || std::abs(hit.distance - (p - origin).norm()) > 1e-4) ++misses;
+  }
+  EXPECT_GT(tried, 1000);
+  EXPECT_EQ(misses, 0) << misses << " of " << tried << " rays through edges or corners slipped through";
+}
+
 TEST(RayScene, RaysFromInsideHitTheFarFaceWithNormalTowardsTheOrigin) {
   std::mt19937_64 rng(43);
   RayScene scene;
