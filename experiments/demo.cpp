@@ -43,7 +43,6 @@ constexpr int kSheetColumns = 4;
 constexpr double kOrbitRadiusM = 0.60;
 constexpr double kOrbitHeightM = 0.42;
 constexpr double kOrbitPeriodS = 30.0;
-constexpr double kRayOffsetM = 0.001;    // the authoring ray passes this far beside the affordance point
 
 double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -127,13 +126,9 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
   req.set_kind(v1::GRASP);
   req.set_radius_m(episode.anchors.grasp_radius_m);
   req.set_author("demo (ray)");
-  // Like a controller's ray: in along -approach, a little (kRayOffsetM) to the side of the affordance
-  // point. (A ray exactly through the point can slip between the triangles sharing that vertex and hit
-  // the far wall of the handle tube instead.)
-  const pj::Vector3d side = approach.cross(pj::Vector3d::UnitZ()).norm() > 0.1
-                                ? pj::Vector3d(approach.cross(pj::Vector3d::UnitZ()).normalized())
-                                : pj::Vector3d(approach.cross(pj::Vector3d::UnitX()).normalized());
-  wire::to_proto(pj::Vector3d(p_grasp + 0.25 * approach + kRayOffsetM * side), req.mutable_ray()->mutable_origin_world());
+  // Like a controller's ray: in along -approach, straight at the affordance point (a mesh vertex:
+  // the ray scene's watertight traversal must not let it slip between the triangles there).
+  wire::to_proto(pj::Vector3d(p_grasp + 0.25 * approach), req.mutable_ray()->mutable_origin_world());
   wire::to_proto(pj::Vector3d(-approach), req.mutable_ray()->mutable_direction_world());
   grasp.anchor = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
   grasp.p_expected = p_grasp;
