@@ -16,3 +16,15 @@ set_tests_properties(python_example_client PROPERTIES
   ENVIRONMENT "SPACEVLA_PY_STUBS=${CMAKE_BINARY_DIR}/python"
   TIMEOUT 120
   LABELS "python;integration")
+
+# End-to-end test of examples/python/sim_client.py against the real sim_server binary: one whole
+# episode driven from Python over gRPC (see tests/python/run_sim_client_test.py for what it checks).
+add_test(NAME python_sim_client
+  COMMAND "${SYSTEM_PYTHON3}" "${CMAKE_CURRENT_SOURCE_DIR}/run_sim_client_test.py"
+    --server-bin $<TARGET_FILE:sim_server>
+    --client "${PROJECT_SOURCE_DIR}/examples/python/sim_client.py"
+    --assets "${SPACEVLA_ASSETS_DIR}")
+set_tests_properties(python_sim_client PROPERTIES
+  ENVIRONMENT "SPACEVLA_PY_STUBS=${CMAKE_BINARY_DIR}/python"
+  TIMEOUT 180
+  LABELS "python;integration")
