@@ -19,19 +19,41 @@ using Eigen::Vector3d;
 // One collision primitive in the object frame.
 struct Prim {
   std::string part;
-  std::string type;     // box | capsule
+  std::string type;     // box | capsule | sphere
   Vector3d pos = Vector3d::Zero();
   double yaw = 0.0;     // box: rotation about the object z axis
-  Vector3d size = Vector3d::Zero();  // box: half-extents; capsule: (radius, -, -)
+  Vector3d size = Vector3d::Zero();  // box: half-extents; capsule, sphere: (radius, -, -)
   Vector3d from = Vector3d::Zero(), to = Vector3d::Zero();  // capsule end points
   double volume() const {
     if (type == "box") return 8.0 * size.x() * size.y() * size.z();
+    if (type == "sphere") return 4.0 / 3.0 * kPi * size.x() * size.x() * size.x();
     const double r = size.x(), len = (to - from).norm();
     return kPi * r * r * len + 4.0 / 3.0 * kPi * r * r * r;
   }
 };
 
 constexpr int kWallSegments = 16;  // ring of boxes (circumscribed 16-gon)
+
+// What an object stands on: kFeet small spheres on a ring at its footprint's edge, their bottoms at
+// z = 0; every box starts kFootClearance above. Plane-sphere contacts are exact and one per foot: 8
+// contacts for a resting object instead of 4 per box corner (64 for a vessel's wall ring), which
+// made the noslip pass the most expensive part of a control step. A box corner reaches the table
+// only once the object tilts by more than ~1.5 degrees.
+constexpr int kFeet = 8;
+constexpr double kFootRadius = 0.003;
+constexpr double kFootClearance = 0.001;
+
+void add_feet(std::vector<Prim>& out, double ring_radius) {
+  for (int k = 0; k < kFeet; ++k) {
+    const double a = 2.0 * kPi * (k + 0.5) / kFeet;
+    Prim p;
+    p.part = "foot";
+    p.type = "sphere";
+    p.pos = Vector3d(ring_radius * std::cos(a), ring_radius * std::sin(a), kFootRadius);
+    p.size = Vector3d(kFootRadius, 0, 0);
+    out.push_back(p);
+  }
+}
 
 // Open vessel: outer radius R, rim height H, wall thickness, floor thickness (generate_meshes.py).
 void add_vessel(std::vector<Prim>& out, double R, double H, double wall, double bottom) {
@@ -42,14 +64,14 @@ void add_vessel(std::vector<Prim>& out, double R, double H, double wall, double 
     p.part = "wall";
     p.type = "box";
     const double rc = R - wall / 2.0;
-    p.pos = Vector3d(rc * std::cos(a), rc * std::sin(a), H / 2.0);
+    p.pos = Vector3d(rc * std::cos(a), rc * std::sin(a), (H + kFootClearance) / 2.0);
     p.yaw = a;
-    p.size = Vector3d(wall / 2.0, R * t, H / 2.0);
+    p.size = Vector3d(wall / 2.0, R * t, (H - kFootClearance) / 2.0);
     out.push_back(p);
   }
-  // Floor: kWallSegments/2 diametral boxes = a 16-gon with apothem R - wall, lifted 1 mm so that
-  // the wall ring alone carries the vessel on the table.
-  const double lift = 0.001, r_in = R - wall;
+  add_feet(out, R - wall / 2.0);
+  // Floor: kWallSegments/2 diametral boxes = a 16-gon with apothem R - wall, lifted above the feet.
+  const double lift = 2 * kFootClearance, r_in = R - wall;
   for (int k = 0; k < kWallSegments / 2; ++k) {
     Prim p;
     p.part = "floor";
@@ -118,7 +140,8 @@ std::vector<Prim> collision_prims(const std::string& object) {
     add_capsule_chain(out, "handle_pos_x", loop_handle(R - wall + tube, 0.08, 0.10, apex, 4, +1), tube);
     add_capsule_chain(out, "handle_neg_x", loop_handle(R - wall + tube, 0.08, 0.10, apex, 4, -1), tube);
   } else if (object == "thermos") {
-    add_solid_round(out, "body", 0.035, 0.0, 0.20);
+    add_solid_round(out, "body", 0.035, kFootClearance, 0.20);
+    add_feet(out, 0.035 - kFootRadius);
     add_solid_round(out, "cap", 0.03, 0.20, 0.25);
   } else if (object == "saucepan") {
     const double R = 0.08, H = 0.07, wall = 0.004, bottom = 0.005, tube = 0.009;
@@ -251,9 +274,12 @@ std::string tabletop_mjcf(const TabletopSpec& spec) {
   x << "    <body name=\"" << kTableBody << "\" pos=\"" << fmt3(table_pos) << "\">\n";
   x << "      <geom name=\"table_visual\" type=\"mesh\" mesh=\"table_mesh\" contype=\"0\" conaffinity=\"0\" "
        "group=\"1\" density=\"0\" rgba=\"0.55 0.4 0.28 1\"/>\n";
-  x << "      <geom name=\"" << kTableTopGeom << "\" type=\"box\" size=\"" << fmt(kTableHalfExtent[0]) << " "
-    << fmt(kTableHalfExtent[1]) << " " << fmt(kTableThickness / 2) << "\" pos=\"0 0 " << fmt(-kTableThickness / 2)
-    << "\" group=\"3\" friction=\"1 0.005 0.0001\" rgba=\"0.55 0.4 0.28 1\"/>\n";
+  // The top's collision surface is a PLANE, not a box: MuJoCo 2.2's box-box collider launches boxes
+  // resting face to face on a box (the objects' decompositions are boxes): 13 of 32 untouched objects
+  // jumped off the table within 8 s (tests/sim_backend/sim/resting_test.cpp); plane-box contacts are
+  // exact. The plane is unbounded, so leaving the top's footprint counts as dropped (TaskRules).
+  x << "      <geom name=\"" << kTableTopGeom << "\" type=\"plane\" size=\"" << fmt(kTableHalfExtent[0]) << " "
+    << fmt(kTableHalfExtent[1]) << " 0.05\" group=\"3\" friction=\"1 0.005 0.0001\" rgba=\"0.55 0.4 0.28 1\"/>\n";
   {
     const double leg = 0.025, inset = 0.05 + leg, h = (kTableHeight - kTableThickness) / 2;
     int i = 0;
@@ -277,6 +303,8 @@ std::string tabletop_mjcf(const TabletopSpec& spec) {
     x << "      <geom name=\"" << name << "\" type=\"" << p.type << "\" ";
     if (p.type == "box")
       x << "size=\"" << fmt3(p.size) << "\" pos=\"" << fmt3(p.pos) << "\" quat=\"" << quat_yaw(p.yaw) << "\" ";
+    else if (p.type == "sphere")
+      x << "size=\"" << fmt(p.size.x()) << "\" pos=\"" << fmt3(p.pos) << "\" ";
     else
       x << "size=\"" << fmt(p.size.x()) << "\" fromto=\"" << fmt3(p.from) << " " << fmt3(p.to) << "\" ";
     x << "mass=\"" << fmt(density * p.volume()) << "\" group=\"3\" condim=\"4\" "

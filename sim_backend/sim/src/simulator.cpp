@@ -191,7 +191,12 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
   data_ = std::move(data);
   model_ = std::move(model);
   camera_rng_.seed(config.seed ^ 0x9E3779B97F4A7C15ull);
-  monitor_.reset(episode_.anchors, rest_z_m_, options_.rules);
+  TaskRules rules = options_.rules;
+  rules.table_x_min_m = kTableFramePos[0] - kTableHalfExtent[0];
+  rules.table_x_max_m = kTableFramePos[0] + kTableHalfExtent[0];
+  rules.table_y_min_m = kTableFramePos[1] - kTableHalfExtent[1];
+  rules.table_y_max_m = kTableFramePos[1] + kTableHalfExtent[1];
+  monitor_.reset(episode_.anchors, rest_z_m_, rules);
   observation_ = SimObservation{};
   last_step_ = StepResult{};
   observe();

@@ -57,8 +57,10 @@ const TaskEvents& TaskMonitor::update(const TaskStepInput& in) {
     }
   }
 
-  e.dropped = in.T_world_object.translation().z() < rest_z_m_ - rules_.drop_depth_m;
-  e.timed_out = in.time_s >= rules_.time_limit_s;
+  const bool off_footprint = p_world_centre.x() < rules_.table_x_min_m || p_world_centre.x() > rules_.table_x_max_m ||
+                             p_world_centre.y() < rules_.table_y_min_m || p_world_centre.y() > rules_.table_y_max_m;
+  e.dropped = in.T_world_object.translation().z() < rest_z_m_ - rules_.drop_depth_m || off_footprint;
+  e.timed_out = in.time_s >= rules_.time_limit_s - 1e-6;
   e.done = e.placed || e.dropped || e.timed_out;
   return e;
 }

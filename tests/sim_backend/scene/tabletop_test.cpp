@@ -56,6 +56,8 @@ void extend_body_aabb(const mjModel* m, int g, Vector3d& lo, Vector3d& hi) {
     half = R.cwiseAbs() * Vector3d(s[0], s[1], s[2]);
   } else if (m->geom_type[g] == mjGEOM_CAPSULE) {
     half = R.col(2).cwiseAbs() * s[1] + Vector3d::Constant(s[0]);
+  } else if (m->geom_type[g] == mjGEOM_SPHERE) {
+    half = Vector3d::Constant(s[0]);
   } else {
     ADD_FAILURE() << "unexpected collision geom type " << m->geom_type[g];
     return;
@@ -92,7 +94,8 @@ TEST(Tabletop, EveryObjectLoads) {
     EXPECT_EQ(m->geom_group[idx.object_visual_geom], 1);
     EXPECT_EQ(m->geom_type[idx.object_visual_geom], mjGEOM_MESH);
     for (int g : idx.object_collision_geoms) {
-      EXPECT_TRUE(m->geom_type[g] == mjGEOM_BOX || m->geom_type[g] == mjGEOM_CAPSULE) << g;
+      EXPECT_TRUE(m->geom_type[g] == mjGEOM_BOX || m->geom_type[g] == mjGEOM_CAPSULE || m->geom_type[g] == mjGEOM_SPHERE)
+          << g;
       EXPECT_EQ(m->geom_contype[g], 1);
       EXPECT_EQ(m->geom_conaffinity[g], 1);
     }

@@ -11,12 +11,12 @@ using Eigen::Vector3d;
 // at 5 cm height, place anchor at (0.3, 0, 0).
 class Episode {
  public:
-  Episode() {
+  explicit Episode(const TaskRules& rules = {}) {
     anchors_.p_object_grasp = Vector3d(0.04, 0, 0.05);
     anchors_.grasp_radius_m = 0.02;
     anchors_.p_world_place = Vector3d(0.3, 0, 0);
     anchors_.place_radius_m = 0.03;
-    monitor_.reset(anchors_, 0.0);
+    monitor_.reset(anchors_, 0.0, rules);
   }
   // Advances `seconds` with the object at `position`, pads touching or not.
   const TaskEvents& hold(double seconds, const Vector3d& position, bool pads, bool on_table,
@@ -116,6 +116,30 @@ TEST(TaskMonitor, ADropOffTheTableEndsTheEpisode) {
   EXPECT_TRUE(e.dropped);
   EXPECT_TRUE(e.done);
   EXPECT_FALSE(e.place_success);
+}
+
+// The table's collision surface is an unbounded plane: an object carried past the top's edge and
+// let go rests "on" it at table height, but it has left the table.
+TEST(TaskMonitor, LeavingTheTableFootprintIsADrop) {
+  TaskRules rules;
+  rules.table_x_min_m = -0.2;
+  rules.table_x_max_m = 1.0;
+  rules.table_y_min_m = -0.4;
+  rules.table_y_max_m = 0.4;
+  Episode ep(rules);
+  EXPECT_FALSE(ep.hold(0.5, Vector3d(0.9, 0.35, 0), false, true).dropped);  // near the edge: still on
+  const auto e = ep.hold(0.2, Vector3d(0.9, 0.45, 0), false, true);
+  EXPECT_TRUE(e.dropped);
+  EXPECT_TRUE(e.done);
+}
+
+// 300 steps of 0.1 s sum to 29.999999999999 in floating point: that is the 30 s limit.
+TEST(TaskMonitor, TheTimeLimitCountsSummedTimesteps) {
+  Episode ep;
+  EXPECT_FALSE(ep.hold(29.9, Vector3d::Zero(), false, true).done);
+  const auto e = ep.hold(0.1, Vector3d::Zero(), false, true);
+  EXPECT_TRUE(e.timed_out);
+  EXPECT_TRUE(e.done);
 }
 
 TEST(TaskMonitor, TheTimeLimitEndsTheEpisode) {

@@ -18,13 +18,16 @@
 //                 place_stable_s.
 //   place success placed, grasp success, and the object centre's horizontal distance to the place
 //                 anchor centre within the place anchor's radius.
-//   done          placed, dropped (object centre below rest height - drop_depth_m: off the table), or
-//                 the time limit.
+//   done          placed, dropped (object centre below rest height - drop_depth_m, or outside the
+//                 table top's footprint: off the table), or the time limit (time_s within 1 us of
+//                 time_limit_s counts: MuJoCo's summed timesteps read 29.999999999994 after 300 steps).
 // Distances: grasp point to grasp-anchor centre (object frame, m); object centre after release to
 // place-anchor centre (horizontal, m).
 #pragma once
 
 #include <Eigen/Geometry>
+
+#include <limits>
 
 namespace spacevla::sim_backend {
 
@@ -36,6 +39,13 @@ struct TaskRules {
   double drop_depth_m = 0.10;
   double time_limit_s = 30.0;
   double grasp_region_slack_m = 0.0;
+  // The table top's footprint (world x, y). An object whose centre leaves it has fallen off: the
+  // table's collision surface is an unbounded plane (tabletop.cpp), so it would not drop below.
+  // Unbounded by default; the Simulator sets the tabletop's.
+  double table_x_min_m = -std::numeric_limits<double>::infinity();
+  double table_x_max_m = std::numeric_limits<double>::infinity();
+  double table_y_min_m = -std::numeric_limits<double>::infinity();
+  double table_y_max_m = std::numeric_limits<double>::infinity();
 };
 
 struct TaskAnchors {
