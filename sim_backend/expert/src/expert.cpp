@@ -135,6 +135,7 @@ void ScriptedExpert::reset() {
   phase_steps_ = 0;
   have_R_grasp_ = false;
   gripper_ = 1.0;
+  lifted_steps_ = 0;
 }
 
 void ScriptedExpert::enter(ExpertPhase p) {
@@ -251,6 +252,64 @@ void ScriptedExpert::plan_side_tilt(const mjData* d) {
   cfg_.side_tilt_rad = best_tilt;
 }
 
+double ScriptedExpert::horizontal_extent(const mjData* d, int g) const {
+  // Bound on how far the geom reaches horizontally from its centre (a turn about z keeps it).
+  const mjtNum* R = d->geom_xmat + 9 * g;  // row-major, columns = the geom's axes in the world
+  auto col_xy = [R](int i) { return std::hypot(R[i], R[3 + i]); };
+  const mjtNum* sz = m_->geom_size + 3 * g;
+  if (m_->geom_type[g] == mjGEOM_BOX) return sz[0] * col_xy(0) + sz[1] * col_xy(1) + sz[2] * col_xy(2);
+  if (m_->geom_type[g] == mjGEOM_CAPSULE) return sz[0] + sz[1] * col_xy(2);
+  return m_->geom_rbound[g];
+}
+
+double ScriptedExpert::carry_clearance(const mjData* d, const Vector3d& p_tcp, double psi) const {
+  // The carried object turns with the tool about the tcp; its footprint centre ends over the place
+  // point. Replaying the carry as move_towards() executes it (translation max_step_m, rotation
+  // max_rot_rad per step, each stopping when done), the least horizontal distance of the object's
+  // collision geoms (centres less their horizontal extent) from the base axis over its steps, less
+  // base_keepout_m.
+  const Vector3d foot = object_pose(d) * Vector3d(p_object_centre_.x(), p_object_centre_.y(), 0.0);
+  const Vector3d tcp_end =
+      p_world_place_ - Eigen::AngleAxisd(psi, Vector3d::UnitZ()).toRotationMatrix() * (foot - p_tcp);
+  const Vector3d move(tcp_end.x() - p_tcp.x(), tcp_end.y() - p_tcp.y(), 0.0);
+  const int n = std::max(1, static_cast<int>(std::ceil(std::max(move.norm() / cfg_.max_step_m,
+                                                                std::abs(psi) / cfg_.max_rot_rad))));
+  double worst = 1e9;
+  for (int i = 1; i <= n; ++i) {
+    const double ft = std::min(1.0, i * cfg_.max_step_m / std::max(move.norm(), 1e-9));
+    const double fr = std::min(1.0, i * cfg_.max_rot_rad / std::max(std::abs(psi), 1e-9));
+    const Matrix3d R = Eigen::AngleAxisd(fr * psi, Vector3d::UnitZ()).toRotationMatrix();
+    const Vector3d tcp = p_tcp + ft * move;
+    for (int g : idx_.object_collision_geoms) {
+      const Vector3d pg(d->geom_xpos[3 * g], d->geom_xpos[3 * g + 1], d->geom_xpos[3 * g + 2]);
+      const Vector3d q = tcp + R * (pg - p_tcp);
+      worst = std::min(worst, q.head<2>().norm() - horizontal_extent(d, g));
+    }
+  }
+  return worst - cfg_.base_keepout_m;
+}
+
+double ScriptedExpert::carry_yaw(const mjData* d, const Vector3d& p_tcp, double psi0) const {
+  if (carry_clearance(d, p_tcp, psi0) >= 0) return psi0;
+  const Vector3d foot = object_pose(d) * Vector3d(p_object_centre_.x(), p_object_centre_.y(), 0.0);
+  double best = psi0, best_clear = carry_clearance(d, p_tcp, psi0);
+  for (int k : {1, -1, 2, -2, 3, -3, 4}) {
+    // move_towards() turns the short way: keep |psi| < pi so that the replay matches.
+    const double psi = std::remainder(psi0 + k * kPi / 4, 2 * kPi);
+    if (std::abs(psi) > 0.9 * kPi) continue;
+    const Vector3d tcp_end =
+        p_world_place_ - Eigen::AngleAxisd(psi, Vector3d::UnitZ()).toRotationMatrix() * (foot - p_tcp);
+    const double r = tcp_end.head<2>().norm();
+    if (r < cfg_.carry_tcp_min_r_m || r > cfg_.carry_tcp_max_r_m) continue;  // keep the tcp in reach
+    const double clear = carry_clearance(d, p_tcp, psi);
+    if (clear > best_clear + 1e-3) {
+      best_clear = clear;
+      best = psi;
+    }
+  }
+  return best;
+}
+
 Action ScriptedExpert::act(const mjData* d) {
   const Isometry3d T_meas = site_pose(d, idx_.robot.tcp_site);
   if (!started_) {
@@ -262,9 +321,23 @@ Action ScriptedExpert::act(const mjData* d) {
   } else {
     const double dp = (T_meas.translation() - T_world_tcpCmd_.translation()).norm();
     const double dr = Eigen::AngleAxisd(T_meas.linear() * T_world_tcpCmd_.linear().transpose()).angle();
-    if (dp > cfg_.resync_m || dr > cfg_.resync_rad) T_world_tcpCmd_ = T_meas;
+    // Before the gripper can touch anything (open, still travelling to the pre-grasp) the servos
+    // track the commanded target within ~2 mm, so a larger gap means the controller re-anchored an
+    // unreachable target (e.g. in the first steps from the start pose) and the integrated command no
+    // longer describes where the controller aims: re-sync tightly. Otherwise a 2 cm offset stays
+    // (it did: seed 1018), and the 7.5 mm per-side clearance of the open pads around the thermos
+    // body is lost, the pads knock it over while approaching. In contact phases (approach onwards:
+    // pads pressing, a payload sagging the arm) the loose resync_m / resync_rad apply.
+    const bool free_space = phase_ == ExpertPhase::kRise || phase_ == ExpertPhase::kTransit ||
+                            phase_ == ExpertPhase::kTurn || phase_ == ExpertPhase::kPregrasp;
+    const double tol_m = free_space ? cfg_.resync_free_m : cfg_.resync_m;
+    const double tol_rad = free_space ? cfg_.resync_free_rad : cfg_.resync_rad;
+    if (dp > tol_m || dr > tol_rad) T_world_tcpCmd_ = T_meas;
   }
   const Isometry3d T_world_object = object_pose(d);
+  if (steps_ == 0) rest_z_ = T_world_object.translation().z();
+  const bool held_up = gripper_ < 0.5 && T_world_object.translation().z() - rest_z_ >= cfg_.min_lifted_m;
+  lifted_steps_ = held_up ? lifted_steps_ + 1 : 0;
   const Isometry3d T_world_grasp = T_world_object * grasp_.T_object_grasp;
   const Vector3d approach = T_world_grasp.linear().col(2);
   const bool side = std::abs(approach.z()) < kSideToolZ;
@@ -353,24 +426,46 @@ Action ScriptedExpert::act(const mjData* d) {
         R_carry_ = T_world_tcpCmd_.linear();
         const Vector3d c = object_centre_world(d);
         const double lever = (c - T_meas.translation()).head<2>().norm();
-        if (side || lever > cfg_.long_lever_m) {
-          const double phi = std::remainder(
-              std::atan2(p_world_place_.y(), p_world_place_.x()) - std::atan2(c.y(), c.x()), 2 * kPi);
-          R_carry_ = Eigen::AngleAxisd(phi, Vector3d::UnitZ()).toRotationMatrix() * R_carry_;
-        }
+        double psi = 0;
+        if (side || lever > cfg_.long_lever_m)
+          psi = std::remainder(std::atan2(p_world_place_.y(), p_world_place_.x()) - std::atan2(c.y(), c.x()),
+                               2 * kPi);
+        // Top-down grasps may turn the tool about its (vertical) axis freely (wrist 3): if the
+        // carried object would pass or end within base_keepout_m of the robot's base axis (the
+        // saucepan's 0.26 m handle swept into the shoulder motor, seed 1040), turn it instead by the
+        // candidate (psi + k pi/4) that keeps it farthest away, the tcp staying in reach.
+        if (!side) psi = carry_yaw(d, T_meas.translation(), psi);
+        R_carry_ = Eigen::AngleAxisd(psi, Vector3d::UnitZ()).toRotationMatrix() * R_carry_;
         enter(ExpertPhase::kCarry);
       }
       break;
     case ExpertPhase::kCarry:
     case ExpertPhase::kLower: {
-      // Keep the measured object centre over the place point: offset the tcp by the centre's
-      // current horizontal offset from the measured tcp.
-      const Vector3d offset = object_centre_world(d) - T_meas.translation();
+      // Keep the object's FOOTPRINT centre (the centre's x-y in the object frame, at the bottom,
+      // z = 0) over the place point: offset the tcp by its current horizontal offset from the
+      // measured tcp. Upright that is the centre's projection; for an object hanging tilted from a
+      // handle or rim grip it is where the centre ends once released: the object touches down on
+      // its low edge and falls flat about it, which moves the footprint centre by only
+      // r (1 - cos tilt), whereas the mid-height centre sits (h / 2) sin tilt off it (2 cm for a
+      // thermos tilted 10 deg; placements 3-4 cm off for pots hanging from a handle).
+      // An object knocked over onto its side (tilt >= 45 deg) will not fall back onto its base:
+      // then its centre is what ends over the point.
+      const bool upright = T_world_object.linear()(2, 2) > std::cos(kPi / 4);
+      const Vector3d p_foot =
+          upright ? Vector3d(T_world_object * Vector3d(p_object_centre_.x(), p_object_centre_.y(), 0.0))
+                  : object_centre_world(d);
+      const Vector3d offset = p_foot - T_meas.translation();
       Vector3d goal(p_world_place_.x() - offset.x(), p_world_place_.y() - offset.y(), p_cmd.z());
       if (phase_ == ExpertPhase::kCarry) {
         const double dxy = (goal - p_cmd).head<2>().norm();
         reached = run(goal, R_carry_, dxy < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
-        if (reached) enter(ExpertPhase::kLower);
+        // Lower only once the object has been held lifted (>= min_lifted_m above its rest height)
+        // for min_lifted_steps in a row: a grasp counts only after it has been held up for a while
+        // (TaskRules: 5 cm for 0.5 s), and a short carry with an object hanging tilted from a rim
+        // grip (a saucepan lifted 10 cm rises only ~8 cm) used to put it down before that.
+        // (An object that never gets that high, e.g. slipping, is lowered after a bounded wait.)
+        if (reached && (lifted_steps_ >= cfg_.min_lifted_steps || ++phase_steps_ > cfg_.min_lifted_steps))
+          enter(ExpertPhase::kLower);
         break;
       }
       // Lower: the object's bottom down to place_clearance above the table top.

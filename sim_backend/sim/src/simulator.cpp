@@ -23,12 +23,6 @@ constexpr PlanarRegion kPlaceRegion = {0.22, 0.38, -0.20, 0.20};
 constexpr double kMinPlaceDistance_m = 0.15;
 // Affordance points closer than this to the object axis are reachable at any object yaw.
 constexpr double kAnyYawRadius_m = 0.10;
-// Objects start this far above the table top and settle in the first control step. Not exactly
-// flush (drop_height 0): MuJoCo's box-box collider can return a phantom deep contact for boxes
-// resting face-to-face at zero penetration (the vessels' wall boxes on the table-top box), which
-// launched the untouched object off the table in the first step in ~3 % of episodes (e.g. seed
-// 1021: a pot thrown 0.4 m up). A 0.5 mm drop is settled within the first 0.1 s step.
-constexpr double kStartDrop_m = 0.0005;
 // Hand-held jitter: an AR(1) random walk per axis (offset <- decay * offset + noise).
 constexpr double kJitterDecay = 0.8;
 constexpr double kJitterStep_m = 0.002;
@@ -115,7 +109,6 @@ EpisodeInfo plan_episode(const EpisodeConfig& config, const SimOptions& options)
   TabletopSpec& spec = episode.spec;
   spec.assets_dir = options.assets_dir;
   spec.object = episode.object;
-  spec.drop_height = kStartDrop_m;
   spec.x = uniform(kReachRegion.x_min + 0.02, kReachRegion.x_max - 0.02);
   spec.y = uniform(kReachRegion.y_min + 0.02, kReachRegion.y_max - 0.02);
   // Side grasps, and points far off the axis (the saucepan's long handle), reach only from some

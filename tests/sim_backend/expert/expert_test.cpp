@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -83,13 +84,14 @@ Outcome run_episode(const sb::EpisodeInfo& e, bool keep_actions = false) {
       const Eigen::Isometry3d T = sb::site_pose(d.get(), idx.robot.tcp_site);
       const Vector3d po = in.T_world_object.translation();
       std::printf("  %3d %-10s a(%+.3f %+.3f %+.3f | %+.3f %+.3f %+.3f | %.0f) tcp(%.3f %.3f %.3f) cmd(%.3f %.3f %.3f) "
-                  "ctl(%.3f %.3f %.3f) obj(%.3f %.3f %.3f) ik %.4f/%.4f re %d sp %d pads %d%d\n",
+                  "ctl(%.3f %.3f %.3f) obj(%.3f %.3f %.3f) tilt %.1f ik %.4f/%.4f re %d sp %d pads %d%d\n",
                   k, expert.phase_name(), a[0], a[1], a[2], a[3], a[4], a[5], a[6], T.translation().x(),
                   T.translation().y(), T.translation().z(), expert.T_world_tcpCmd().translation().x(),
                   expert.T_world_tcpCmd().translation().y(), expert.T_world_tcpCmd().translation().z(),
                   controller.T_world_tcpTarget().translation().x(), controller.T_world_tcpTarget().translation().y(),
-                  controller.T_world_tcpTarget().translation().z(), po.x(), po.y(), po.z(), r.ik_position_error_m,
-                  r.ik_rotation_error_rad, r.target_reanchored, r.speed_limited, in.left_pad_contact,
+                  controller.T_world_tcpTarget().translation().z(), po.x(), po.y(), po.z(),
+                  std::acos(std::clamp(in.T_world_object.linear()(2, 2), -1.0, 1.0)) * 180 / M_PI,
+                  r.ik_position_error_m, r.ik_rotation_error_rad, r.target_reanchored, r.speed_limited, in.left_pad_contact,
                   in.right_pad_contact);
       for (int i = 0; i < d->ncon; ++i) {
         const int g1 = d->contact[i].geom1, g2 = d->contact[i].geom2;

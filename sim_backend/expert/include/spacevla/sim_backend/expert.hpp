@@ -36,13 +36,21 @@
 //               slow_step_m per step within slow_zone_m;
 //   close       gripper 0, pose held, for close_steps steps;
 //   lift        straight up by lift_m;
-//   carry       horizontally until the object CENTRE (measured each step, so the grasp's lever arm and
-//               any slip are accounted for) is over the place point. Side grasps and long levers
-//               (saucepan handle) also turn the tool about world z by the base-frame angle between the
-//               object centre and the place point, i.e. the grasp configuration is carried as a joint-1
-//               turn would carry it, so the arm keeps the posture that reached the grasp;
+//   carry       horizontally until the object's footprint centre (the centre's object-frame x-y at the
+//               object's bottom; measured each step, so the grasp's lever arm, any slip and the tilt
+//               of an object hanging from its grip are accounted for; for an object knocked onto its
+//               side, tilt >= 45 deg, its centre) is over the place point.
+//               Side grasps and long levers (saucepan handle) also turn the tool about world z by
+//               the base-frame angle between the object centre and the place point, i.e. the grasp
+//               configuration is carried as a joint-1 turn would carry it, so the arm keeps the
+//               posture that reached the grasp. Top-down
+//               grasps turn the tool (about its vertical axis) by a multiple of 45 deg more if that
+//               keeps the carried object clear of the robot's base and shoulder. It hovers
+//               there until the object has been held >= min_lifted_m up for min_lifted_steps steps
+//               (a short carry must not put it down before the grasp counts), at most that many
+//               extra steps;
 //   lower       down until the object touches the table (contact in mjData) or its bottom reaches
-//               place_clearance_m above the table top, slowing near it (the centre kept over the point);
+//               place_clearance_m above the table top, slowing near it (the footprint centre kept over the point);
 //   release     gripper 1, pose held, for open_steps steps;
 //   retreat     back out along the approach (tool -z): top-down by retreat_m; side grasps the way they
 //               came (pregrasp_side_m out and up);
@@ -60,7 +68,9 @@
 // controller composes), starting from the measured tcp at the first act(); it plans from that
 // commanded pose, not the lagging measured one. If the measured tcp strays from it by more than
 // resync_m / resync_rad (e.g. the controller re-anchored an unreachable target), it re-syncs to the
-// measured pose. So call act() exactly once per control step and execute what it returns.
+// measured pose (before any contact, phases rise .. pregrasp, already beyond resync_free_m /
+// resync_free_rad, since the servos track within ~2 mm there). So call act() exactly once per control
+// step and execute what it returns.
 // Limits: translation norm <= max_step_m (0.04 m, under the controller's 0.05 clamp per component),
 // rotation angle <= max_rot_rad (0.15 rad; each RPY component stays under 0.2 rad).
 // Deterministic: no randomness, the result depends only on the mjData sequence.
@@ -118,6 +128,19 @@ struct ExpertConfig {
   double reached_rad = 1e-3;
   double resync_m = 0.03;
   double resync_rad = 0.3;
+  // Phases before any contact (rise .. pregrasp): the tighter re-sync (see act()).
+  double resync_free_m = 0.01;
+  double resync_free_rad = 0.08;
+  // Carry: lower only after the object has been held this high above its rest height for this many
+  // consecutive steps (the grasp must be held up for a while to count).
+  double min_lifted_m = 0.06;
+  int min_lifted_steps = 8;
+  // Top-down grasps: the carried object keeps this far (horizontally) from the robot's base axis
+  // (base, shoulder and its motor housing reach ~0.115 m) if a turn about the tool axis allows it,
+  // with the tcp at the place pose between these radii from the base axis.
+  double base_keepout_m = 0.14;
+  double carry_tcp_min_r_m = 0.15;
+  double carry_tcp_max_r_m = 0.42;
 };
 
 enum class ExpertPhase { kRise, kTransit, kTurn, kPregrasp, kApproach, kClose, kLift, kCarry, kLower, kRelease,
@@ -154,6 +177,11 @@ class ScriptedExpert {
   void enter(ExpertPhase p);
   bool robot_touches_table(const mjData* d) const;
   void plan_side_tilt(const mjData* d);
+  // Carry turn about world z for top-down grasps: psi0 unless the object would come within
+  // base_keepout_m of the base axis (carry_clearance < 0), then the clearest of psi0 + k pi / 4.
+  double carry_clearance(const mjData* d, const Eigen::Vector3d& p_tcp, double psi) const;
+  double carry_yaw(const mjData* d, const Eigen::Vector3d& p_tcp, double psi0) const;
+  double horizontal_extent(const mjData* d, int geom) const;
 
   const mjModel* m_;
   TabletopIndices idx_;
@@ -175,6 +203,8 @@ class ScriptedExpert {
   Eigen::Vector3d p_goal_ = Eigen::Vector3d::Zero();       // latched goals of some phases
   Eigen::Matrix3d R_carry_ = Eigen::Matrix3d::Identity();  // tool orientation while carrying
   double gripper_ = 1.0;
+  double rest_z_ = 0;     // object frame z at the first act()
+  int lifted_steps_ = 0;  // consecutive steps with the object held >= min_lifted_m up
 };
 
 }  // namespace spacevla::sim_backend
