@@ -6,6 +6,7 @@
 // asserts a full-task success rate >= 90 %. Debugging: SPACEVLA_EXPERT_ONLY=<i> runs episode i alone (no
 // assertion), SPACEVLA_EXPERT_TRACE=1 prints every step (phase, action, tcp, target, object, contacts).
 #include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/expert_rollout.hpp"
 #include "spacevla/sim_backend/simulator.hpp"
 
 #include <gtest/gtest.h>
@@ -32,81 +33,66 @@ namespace {
 constexpr int kMaxSteps = 300;  // 30 s at 10 Hz
 
 
-// Episodes start where the Simulator starts them (simulator.hpp).
-sb::JointVector start_q() { return sb::tabletop_start_q(SPACEVLA_ASSETS_DIR); }
-
-// The Simulator's episode distribution (plan_episode), without its renderer.
-sb::EpisodeInfo sample_episode(uint64_t seed) {
-  sb::EpisodeConfig config;
-  config.seed = seed;
-  sb::SimOptions options;
-  options.assets_dir = SPACEVLA_ASSETS_DIR;
-  return sb::plan_episode(config, options);
-}
-
+// The Simulator's episodes (plan_episode) through the one episode loop (expert_rollout.hpp) that
+// collect and the demo use, rendering 16x16 (the smallest frame: the test needs none).
 struct Outcome {
-  sb::TaskEvents events;
-  std::string last_phase;
-  int steps = 0;
-  int clamped_steps = 0;
-  int reanchored_steps = 0;
+  sb::EpisodeInfo episode;
+  sb::ExpertRolloutResult result;
   std::vector<sb::Action> actions;
 };
 
-Outcome run_episode(const sb::EpisodeInfo& e, bool keep_actions = false) {
-  sb::MjModelPtr m = sb::load_tabletop(e.spec);
-  sb::MjDataPtr d(mj_makeData(m.get()));
-  const sb::TabletopIndices idx = sb::TabletopIndices::find(m.get());
-  sb::reset_to_home(m.get(), d.get(), start_q());
-  sb::CartesianController controller(m.get(), d.get());
-  const sb::ExpertGrasp grasp = sb::expert_grasp_for(m.get(), idx, e.affordance);
-  sb::ScriptedExpert expert(m.get(), idx, grasp, e.anchors.p_world_place);
+sb::Simulator& simulator() {
+  static sb::Simulator sim = [] {
+    sb::SimOptions options;
+    options.assets_dir = SPACEVLA_ASSETS_DIR;
+    return sb::Simulator(options);
+  }();
+  return sim;
+}
 
-  sb::TaskMonitor monitor;
-  monitor.reset(e.anchors, d->xpos[3 * idx.object_body + 2]);
-
+Outcome run_episode(uint64_t seed, bool keep_actions = false) {
+  sb::Simulator& sim = simulator();
+  sb::EpisodeConfig config;
+  config.seed = seed;
+  config.width = config.height = 16;
+  const bool trace = std::getenv("SPACEVLA_EXPERT_TRACE") != nullptr;
   Outcome out;
-  if (std::getenv("SPACEVLA_EXPERT_TRACE"))
-    std::printf("  spec %s %s x %.17g y %.17g yaw %.17g place %.17g %.17g\n", e.object.c_str(), e.affordance.c_str(),
-                e.spec.x, e.spec.y, e.spec.yaw, e.anchors.p_world_place.x(), e.anchors.p_world_place.y());
-  for (int k = 0; k < kMaxSteps; ++k) {
-    const sb::Action a = expert.act(d.get());
-    if (keep_actions) out.actions.push_back(a);
-    const sb::StepResult r = controller.step(a);
-    out.clamped_steps += r.clamped;
-    out.reanchored_steps += r.target_reanchored;
-    ++out.steps;
-
-    const sb::TaskStepInput in = sb::task_step_input(m.get(), d.get(), idx);
-    out.events = monitor.update(in);
-    out.last_phase = expert.phase_name();
-    if (std::getenv("SPACEVLA_EXPERT_TRACE")) {
-      const Eigen::Isometry3d T = sb::site_pose(d.get(), idx.robot.tcp_site);
-      const Vector3d po = in.T_world_object.translation();
-      std::printf("  %3d %-10s a(%+.3f %+.3f %+.3f | %+.3f %+.3f %+.3f | %.0f) tcp(%.3f %.3f %.3f) cmd(%.3f %.3f %.3f) "
-                  "ctl(%.3f %.3f %.3f) obj(%.3f %.3f %.3f) tilt %.1f ik %.4f/%.4f re %d sp %d pads %d%d\n",
-                  k, expert.phase_name(), a[0], a[1], a[2], a[3], a[4], a[5], a[6], T.translation().x(),
-                  T.translation().y(), T.translation().z(), expert.T_world_tcpCmd().translation().x(),
-                  expert.T_world_tcpCmd().translation().y(), expert.T_world_tcpCmd().translation().z(),
-                  controller.T_world_tcpTarget().translation().x(), controller.T_world_tcpTarget().translation().y(),
-                  controller.T_world_tcpTarget().translation().z(), po.x(), po.y(), po.z(),
-                  std::acos(std::clamp(in.T_world_object.linear()(2, 2), -1.0, 1.0)) * 180 / M_PI,
-                  r.ik_position_error_m, r.ik_rotation_error_rad, r.target_reanchored, r.speed_limited, in.left_pad_contact,
-                  in.right_pad_contact);
-      for (int i = 0; i < d->ncon; ++i) {
-        const int g1 = d->contact[i].geom1, g2 = d->contact[i].geom2;
-        const int b1 = m->geom_bodyid[g1], b2 = m->geom_bodyid[g2];
-        const bool robot1 = b1 != 0 && b1 != idx.table_body && b1 != idx.object_body;
-        const bool robot2 = b2 != 0 && b2 != idx.table_body && b2 != idx.object_body;
-        if (robot1 != robot2) {
-          const char* n1 = mj_id2name(m.get(), mjOBJ_GEOM, g1);
-          const char* n2 = mj_id2name(m.get(), mjOBJ_GEOM, g2);
-          std::printf("      contact %s / %s\n", n1 ? n1 : "?", n2 ? n2 : "?");
-        }
+  out.result = sb::rollout_expert(sim, config, sb::ExpertConfig{}, kMaxSteps, [&](const sb::ExpertStep& s) {
+    if (keep_actions && s.has_action) out.actions.push_back(s.action);
+    if (!trace) return;
+    const mjModel* m = sim.model();
+    const mjData* d = sim.data();
+    const sb::TabletopIndices& idx = sim.indices();
+    if (s.obs.step_index == 0) {
+      const sb::EpisodeInfo& e = sim.episode();
+      std::printf("  spec %s %s x %.17g y %.17g yaw %.17g place %.17g %.17g\n", e.object.c_str(), e.affordance.c_str(),
+                  e.spec.x, e.spec.y, e.spec.yaw, e.anchors.p_world_place.x(), e.anchors.p_world_place.y());
+    }
+    const sb::TaskStepInput in = sb::task_step_input(m, d, idx);
+    const Vector3d t = s.obs.T_world_tcp.translation(), po = s.obs.T_world_object.translation();
+    const Vector3d ctl = sim.controller().T_world_tcpTarget().translation();
+    const sb::StepResult& r = sim.last_step();
+    const sb::Action& a = s.action;
+    std::printf("  %3d %-10s a(%+.3f %+.3f %+.3f | %+.3f %+.3f %+.3f | %.0f) tcp(%.3f %.3f %.3f) ctl(%.3f %.3f %.3f) "
+                "obj(%.3f %.3f %.3f) tilt %.1f ik %.4f/%.4f re %d sp %d pads %d%d\n",
+                s.obs.step_index, s.expert_phase, a[0], a[1], a[2], a[3], a[4], a[5], a[6], t.x(), t.y(), t.z(), ctl.x(),
+                ctl.y(), ctl.z(), po.x(), po.y(), po.z(),
+                std::acos(std::clamp(s.obs.T_world_object.linear()(2, 2), -1.0, 1.0)) * 180 / M_PI,
+                r.ik_position_error_m, r.ik_rotation_error_rad, r.target_reanchored, r.speed_limited, in.left_pad_contact,
+                in.right_pad_contact);
+    for (int i = 0; i < d->ncon; ++i) {
+      const int g1 = d->contact[i].geom1, g2 = d->contact[i].geom2;
+      const int b1 = m->geom_bodyid[g1], b2 = m->geom_bodyid[g2];
+      const bool robot1 = b1 != 0 && b1 != idx.table_body && b1 != idx.object_body;
+      const bool robot2 = b2 != 0 && b2 != idx.table_body && b2 != idx.object_body;
+      if (robot1 != robot2) {
+        const char* n1 = mj_id2name(m, mjOBJ_GEOM, g1);
+        const char* n2 = mj_id2name(m, mjOBJ_GEOM, g2);
+        std::printf("      contact %s / %s\n", n1 ? n1 : "?", n2 ? n2 : "?");
       }
     }
-    if (out.events.done) break;
-  }
+  });
+  out.episode = sim.episode();
   return out;
 }
 
@@ -132,9 +118,8 @@ TEST(ScriptedExpert, GraspForUnknownAffordanceFails) {
 
 TEST(ScriptedExpert, ActionsRespectTheClampsAndAreDeterministic) {
   for (uint64_t seed : {7u, 8u}) {
-    const sb::EpisodeInfo e = sample_episode(seed);
-    SCOPED_TRACE(e.object + " " + e.affordance);
-    const Outcome a = run_episode(e, true), b = run_episode(e, true);
+    const Outcome a = run_episode(seed, true), b = run_episode(seed, true);
+    SCOPED_TRACE(a.episode.object + " " + a.episode.affordance);
     ASSERT_EQ(a.actions.size(), b.actions.size());
     for (size_t k = 0; k < a.actions.size(); ++k) {
       for (int i = 0; i < 7; ++i) ASSERT_EQ(a.actions[k][i], b.actions[k][i]) << "step " << k << " component " << i;
@@ -142,7 +127,7 @@ TEST(ScriptedExpert, ActionsRespectTheClampsAndAreDeterministic) {
       for (int i = 3; i < 6; ++i) EXPECT_LE(std::abs(a.actions[k][i]), 0.2) << "step " << k;
       EXPECT_TRUE(a.actions[k][6] == 0.0 || a.actions[k][6] == 1.0);
     }
-    EXPECT_EQ(a.clamped_steps, 0);
+    EXPECT_EQ(a.result.clamped_steps, 0);
   }
 }
 
@@ -152,30 +137,35 @@ constexpr uint64_t kFirstSeed = 1000;
 
 TEST(ScriptedExpert, CompletesRandomizedPickAndPlace) {
   const int n = episode_count();
-  int success = 0, placed_ok = 0;
+  int success = 0, placed_ok = 0, disturbed = 0;
   std::map<std::string, std::pair<int, int>> per_affordance;  // successes, episodes
   const char* only = std::getenv("SPACEVLA_EXPERT_ONLY");  // debugging: run just this episode index
   for (int ep = 0; ep < n; ++ep) {
     if (only && std::atoi(only) != ep) continue;
-    const sb::EpisodeInfo e = sample_episode(kFirstSeed + ep);
-    const Outcome o = run_episode(e);
-    const bool ok = o.events.place_success;
+    const Outcome o = run_episode(kFirstSeed + ep);
+    const sb::EpisodeInfo& e = o.episode;
+    const sb::TaskEvents& ev = o.result.events;
+    // Success as collect counts it: the task rules' full task, and the object not pushed before
+    // the grasp.
+    const bool ok = o.result.clean_success();
+    disturbed += o.result.disturbed_before_grasp;
     success += ok;
     // Placement alone: grasped and lifted (grasp done), released, at rest within the place radius.
-    placed_ok += o.events.grasp_done && o.events.placed && o.events.place_distance_m <= 0.03;
+    placed_ok += ev.grasp_done && ev.placed && ev.place_distance_m <= 0.03;
     auto& pa = per_affordance[e.object + "/" + e.affordance];
     pa.first += ok;
     ++pa.second;
     std::printf("episode %3d %-8s %-12s xy (%.3f, %.3f) yaw %+.2f place (%.3f, %.3f): %s grasp %s %.4f m, place "
-                "%.4f m, steps %d, phase %s, reanchored %d\n",
+                "%.4f m, steps %d, phase %s, reanchored %d%s\n",
                 ep, e.object.c_str(), e.affordance.c_str(), e.spec.x, e.spec.y, e.spec.yaw, e.anchors.p_world_place.x(),
-                e.anchors.p_world_place.y(), ok ? "OK  " : "FAIL", o.events.grasp_success ? "ok" : "no",
-                o.events.grasp_distance_m, o.events.place_distance_m, o.steps, o.last_phase.c_str(), o.reanchored_steps);
+                e.anchors.p_world_place.y(), ok ? "OK  " : "FAIL", ev.grasp_success ? "ok" : "no", ev.grasp_distance_m,
+                ev.place_distance_m, o.result.steps, o.result.last_phase.c_str(), o.result.reanchored_steps,
+                o.result.disturbed_before_grasp ? ", DISTURBED before the grasp" : "");
   }
   for (const auto& [k, v] : per_affordance) std::printf("  %-22s %d / %d\n", k.c_str(), v.first, v.second);
   std::printf("full-task success (monitor, grasp radius 2 cm, place radius 3 cm): %d / %d = %.1f %%; "
-              "grasped+placed within 3 cm (any grasp point) %d / %d\n",
-              success, n, 100.0 * success / n, placed_ok, n);
+              "grasped+placed within 3 cm (any grasp point) %d / %d; object disturbed before the grasp %d\n",
+              success, n, 100.0 * success / n, placed_ok, n, disturbed);
   if (only) return;
   EXPECT_GE(static_cast<double>(success) / n, 0.90);
 }

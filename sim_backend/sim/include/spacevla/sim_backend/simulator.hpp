@@ -118,6 +118,7 @@ class Simulator {
   const SimObservation& observation() const { return observation_; }
   // What the controller did with the last step's action (clamping, IK error, re-anchoring).
   const StepResult& last_step() const { return last_step_; }
+  const CartesianController& controller() const { return *controller_; }  // valid after reset
   const EpisodeInfo& episode() const { return episode_; }
   bool has_episode() const { return data_ != nullptr; }
   const mjModel* model() const { return model_.get(); }
