@@ -109,7 +109,7 @@ struct ExpertConfig {
   double slow_zone_m = 0.03;       // distance to the goal below which slow_step_m applies
   double clearance_m = 0.07;       // safe tcp height above the object's top during transit
   double long_lever_m = 0.08;      // grasp-to-centre lever above which the carry turns the grasp
-  double side_clearance_m = 0.04;  // the same for side grasps (tool horizontal)
+  double side_clearance_m = 0.065;  // the same for side grasps (tool tilting: an open pad swings ~4.5 cm below the tcp)
   double pregrasp_m = 0.08;        // pre-grasp distance along the approach (top-down grasps)
   double pregrasp_side_m = 0.04;   // side grasps: this far out along the approach and as far up
   double lift_m = 0.10;
