@@ -22,6 +22,7 @@
 #include <thread>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "anchor_client.hpp"
 #include "anchored_episode.hpp"
@@ -331,6 +332,30 @@ std::map<int, std::string> scan_episodes(const fs::path& out_dir) {
   return found;
 }
 
+// preview.png: the first kPreviewEpisodes episodes at a glance, each by its marked frame a third of
+// the way in (the anchors still both drawn, the arm on its way), captioned with index, object and
+// affordance.
+constexpr int kPreviewEpisodes = 24;
+void write_preview(const fs::path& out_dir, const std::map<int, std::string>& episodes, int n) {
+  std::vector<cv::Mat3b> tiles;
+  for (const auto& [index, name] : episodes) {
+    if (index >= n || static_cast<int>(tiles.size()) >= kPreviewEpisodes) break;
+    const json meta = read_json(out_dir / name / "metadata.json");
+    const int frame = meta.at("frames").get<int>() / 3;
+    cv::Mat3b tile = pj::read_png_rgb((out_dir / name / "frames" / "marked" / frame_name(frame)).string());
+    if (tile.cols < 160) cv::resize(tile, tile, cv::Size(), 160.0 / tile.cols, 160.0 / tile.cols, cv::INTER_NEAREST);
+    const std::string caption = std::to_string(index) + " " + meta.at("object").get<std::string>() + " " +
+                                meta.at("affordance").get<std::string>() +
+                                (meta.at("expert_success").get<bool>() ? "" : " FAILED");
+    cv::putText(tile, caption, cv::Point(4, 12), cv::FONT_HERSHEY_SIMPLEX, 0.35, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
+    tiles.push_back(tile);
+  }
+  if (tiles.empty()) return;
+  // Tiles of one size (all episodes share --size).
+  pj::write_png_rgb((out_dir / "preview.png").string(), pj::contact_sheet(tiles, std::min<int>(6, tiles.size())));
+}
+
 // dataset.json, the split jsonl files and dataset_statistics.json, from what is on disk.
 void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, CollectSummary* summary) {
   const std::map<int, std::string> episodes = scan_episodes(out_dir);
@@ -379,6 +404,7 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
     }
     train_trajectories += any;
   }
+  write_preview(out_dir, episodes, o.episodes);
   json stats = json::object();
   if (!train_actions.empty()) {
     stats[o.dataset_name] = to_json(compute_action_statistics(train_actions, train_trajectories));

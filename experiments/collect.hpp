@@ -27,6 +27,7 @@
 //   openvla_train.jsonl, openvla_val.jsonl
 //                                  the episode files concatenated by split (images relative to out_dir)
 //   dataset_statistics.json        OpenVLA action statistics from the TRAINING split only
+//   preview.png                    the first 24 episodes at a glance (a marked frame a third in)
 // The split is by episode: a seeded permutation of the indices, the first round(N * train_fraction)
 // train (120 / 80 for 200). Episodes whose every attempt failed are kept (outcome recorded) but left
 // out of both jsonl files and the statistics.

@@ -51,6 +51,19 @@ cv::Mat3b decode_png_rgb(const std::string& bytes) {
   return rgb;
 }
 
+cv::Mat3b read_png_rgb(const std::string& path) {
+  cv::Mat bgr;
+  try {
+    bgr = cv::imread(path, cv::IMREAD_COLOR);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot read image '" + path + "': " + e.what());
+  }
+  if (bgr.empty()) throw std::runtime_error("cannot read image '" + path + "' (missing or not an image)");
+  cv::Mat3b rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  return rgb;
+}
+
 cv::Mat3b contact_sheet(const std::vector<cv::Mat3b>& tiles, int columns, int gap_px) {
   if (tiles.empty()) return {};
   const int w = tiles[0].cols, h = tiles[0].rows;

@@ -188,6 +188,10 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
   }
   EXPECT_EQ(stats["spacevla_tabletop"]["num_transitions"], train_actions.size());
   EXPECT_EQ(stats["spacevla_tabletop"]["num_trajectories"], 2);
+  // The dataset at a glance: one captioned tile per episode (96 px frames shown at 160 px).
+  const cv::Mat preview = cv::imread((fs::path(o.out_dir) / "preview.png").string());
+  EXPECT_EQ(preview.cols, 4 + 3 * (160 + 4));
+  EXPECT_EQ(preview.rows, 4 + 160 + 4);
 
   // Interrupt: episode 1 lost, a half-written one left behind. The resume re-records only episode 1,
   // identically (deterministic per seed), and leaves the others alone.

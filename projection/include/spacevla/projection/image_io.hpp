@@ -17,6 +17,7 @@ void write_png_rgb(const std::string& path, const cv::Mat3b& rgb);
 std::string encode_png_rgb(const cv::Mat3b& rgb);
 std::string encode_png_gray(const cv::Mat1b& gray);
 cv::Mat3b decode_png_rgb(const std::string& bytes);
+cv::Mat3b read_png_rgb(const std::string& path);  // any format imread knows, as RGB
 
 // A grid of equally sized RGB tiles, `columns` wide, with a `gap_px` dark border.
 cv::Mat3b contact_sheet(const std::vector<cv::Mat3b>& tiles, int columns, int gap_px = 4);
