@@ -12,86 +12,25 @@ it exit non-zero. Run by hand:
 import argparse
 import json
 import os
-import queue
-import re
 import subprocess
 import sys
 import tempfile
-import threading
+
+import server_process
+from server_process import TestFailure, check
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 CLIENT_TIMEOUT_S = 60
-STARTUP_TIMEOUT_S = 20
 
 
-class TestFailure(Exception):
-    pass
-
-
-def check(cond, msg):
-    if not cond:
-        raise TestFailure(msg)
-
-
-class Server:
+def Server(binary, db, assets, token=None):
     """An anchor_server child process on 127.0.0.1 with a free port."""
-
-    def __init__(self, binary, db, assets, token=None):
-        cmd = [binary, "--listen", "127.0.0.1:0", "--db", db, "--assets", assets]
-        if token:
-            cmd += ["--token", token]
-        env = dict(os.environ)
-        env.pop("SPACEVLA_TOKEN", None)  # the server reads its token default from there
-        self.log = []
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-                                     text=True, bufsize=1)
-        lines = queue.Queue()
-
-        def pump():
-            for line in self.proc.stdout:
-                self.log.append(line.rstrip("\n"))
-                lines.put(line)
-            lines.put(None)
-
-        self.reader = threading.Thread(target=pump, daemon=True)
-        self.reader.start()
-        self.port = None
-        try:
-            while self.port is None:
-                line = lines.get(timeout=STARTUP_TIMEOUT_S)
-                if line is None:
-                    raise TestFailure("anchor_server exited before listening (rc %s): %s"
-                                      % (self.proc.wait(), "\n".join(self.log)))
-                m = re.search(r"anchor_server listening on port (\d+)", line)
-                if m:
-                    self.port = int(m.group(1))
-        except queue.Empty:
-            self.proc.kill()
-            raise TestFailure("anchor_server printed no port line within %d s: %s"
-                              % (STARTUP_TIMEOUT_S, "\n".join(self.log))) from None
-        check(self.port > 0, "anchor_server reported port %d" % self.port)
-        self.address = "127.0.0.1:%d" % self.port
-
-    def stop(self):
-        """SIGTERM, then expect a clean exit (status 0) within 10 s."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                rc = self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-                raise TestFailure("anchor_server did not stop within 10 s of SIGTERM")
-        else:
-            rc = self.proc.returncode
-            raise TestFailure("anchor_server died during the test (rc %s): %s" % (rc, "\n".join(self.log)))
-        self.reader.join(timeout=5)
-        check(rc == 0, "anchor_server exited with status %s after SIGTERM: %s" % (rc, "\n".join(self.log)))
-
-    def kill(self):
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
+    cmd = [binary, "--listen", "127.0.0.1:0", "--db", db, "--assets", assets]
+    if token:
+        cmd += ["--token", token]
+    env = dict(os.environ)
+    env.pop("SPACEVLA_TOKEN", None)  # the server reads its token default from there
+    return server_process.Server("anchor_server", cmd, env)
 
 
 def run_client(args, client_args):

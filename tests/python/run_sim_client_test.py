@@ -13,85 +13,24 @@ import argparse
 import json
 import math
 import os
-import queue
-import re
 import subprocess
 import sys
 import tempfile
-import threading
 import time
+
+import server_process
+from server_process import TestFailure, check
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 CLIENT_TIMEOUT_S = 90
-STARTUP_TIMEOUT_S = 30
 STEP_S = 0.1              # 10 Hz control
 EPISODE_STEPS = 300       # the 30 s time limit
 FULL_EPISODE_BUDGET_S = 40.0
 
 
-class TestFailure(Exception):
-    pass
-
-
-def check(cond, msg):
-    if not cond:
-        raise TestFailure(msg)
-
-
-class Server:
+def Server(binary, assets):
     """A sim_server child process on 127.0.0.1 with a free port."""
-
-    def __init__(self, binary, assets):
-        cmd = [binary, "--listen", "127.0.0.1:0", "--assets", assets]
-        self.log = []
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
-        lines = queue.Queue()
-
-        def pump():
-            for line in self.proc.stdout:
-                self.log.append(line.rstrip("\n"))
-                lines.put(line)
-            lines.put(None)
-
-        self.reader = threading.Thread(target=pump, daemon=True)
-        self.reader.start()
-        self.port = None
-        try:
-            while self.port is None:
-                line = lines.get(timeout=STARTUP_TIMEOUT_S)
-                if line is None:
-                    raise TestFailure("sim_server exited before listening (rc %s): %s"
-                                      % (self.proc.wait(), "\n".join(self.log)))
-                m = re.search(r"sim_server listening on port (\d+)", line)
-                if m:
-                    self.port = int(m.group(1))
-        except queue.Empty:
-            self.proc.kill()
-            raise TestFailure("sim_server printed no port line within %d s: %s"
-                              % (STARTUP_TIMEOUT_S, "\n".join(self.log))) from None
-        check(self.port > 0, "sim_server reported port %d" % self.port)
-        self.address = "127.0.0.1:%d" % self.port
-
-    def stop(self):
-        """SIGTERM, then expect a clean exit (status 0) within 10 s."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                rc = self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-                raise TestFailure("sim_server did not stop within 10 s of SIGTERM")
-        else:
-            rc = self.proc.returncode
-            raise TestFailure("sim_server died during the test (rc %s): %s" % (rc, "\n".join(self.log)))
-        self.reader.join(timeout=5)
-        check(rc == 0, "sim_server exited with status %s after SIGTERM: %s" % (rc, "\n".join(self.log)))
-
-    def kill(self):
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
+    return server_process.Server("sim_server", [binary, "--listen", "127.0.0.1:0", "--assets", assets])
 
 
 def run_client(args, server, client_args):
