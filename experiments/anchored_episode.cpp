@@ -60,25 +60,22 @@ void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& si
 
   // The user's two clicks, as the server stores them: object-relative poses with +z the surface
   // normal. Grasp: the affordance's grasp site on the object (its z is the approach, outward).
-  v1::CreateAnchorRequest grasp;
-  grasp.set_scene_id(scene_id_);
-  grasp.set_kind(v1::GRASP);
-  grasp.set_radius_m(episode.anchors.grasp_radius_m);
-  grasp.set_author("expert");
-  grasp.mutable_explicit_pose()->set_parent_object_id(kObjectId);
-  wire::to_proto(episode.T_object_grasp, grasp.mutable_explicit_pose()->mutable_t_parent_anchor());
-  grasp_ = client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, grasp);
   // Place: on the table top, normal up.
-  v1::CreateAnchorRequest place;
-  place.set_scene_id(scene_id_);
-  place.set_kind(v1::PLACE);
-  place.set_radius_m(episode.anchors.place_radius_m);
-  place.set_author("expert");
-  place.mutable_explicit_pose()->set_parent_object_id(kTableId);
+  auto create_anchor = [this](v1::AnchorKind kind, double radius_m, const char* parent,
+                              const pj::Isometry3d& T_parent_anchor) {
+    v1::CreateAnchorRequest req;
+    req.set_scene_id(scene_id_);
+    req.set_kind(kind);
+    req.set_radius_m(radius_m);
+    req.set_author("expert");
+    req.mutable_explicit_pose()->set_parent_object_id(parent);
+    wire::to_proto(T_parent_anchor, req.mutable_explicit_pose()->mutable_t_parent_anchor());
+    return client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
+  };
+  grasp_ = create_anchor(v1::GRASP, episode.anchors.grasp_radius_m, kObjectId, episode.T_object_grasp);
   const pj::Isometry3d T_world_place = pj::make_pose(episode.anchors.p_world_place, pj::Quaterniond::Identity());
-  wire::to_proto(pj::Isometry3d(table_pose().inverse() * T_world_place),
-                 place.mutable_explicit_pose()->mutable_t_parent_anchor());
-  place_ = client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, place);
+  place_ = create_anchor(v1::PLACE, episode.anchors.place_radius_m, kTableId,
+                         pj::Isometry3d(table_pose().inverse() * T_world_place));
   post_grasp_ = false;
   first_frame_ = true;
 }

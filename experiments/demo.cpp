@@ -48,11 +48,14 @@ double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
+// The demo's cameras: the Simulator's, less "scripted" (it needs a path file).
 sb::CameraMotion parse_camera(const std::string& camera) {
-  if (camera == "orbit") return sb::CameraMotion::kOrbit;
-  if (camera == "jitter") return sb::CameraMotion::kJitter;
-  if (camera == "static") return sb::CameraMotion::kStatic;
-  throw std::invalid_argument("--camera: '" + camera + "' is not orbit, jitter or static");
+  if (camera == "scripted") throw std::invalid_argument("--camera: 'scripted' is not offered by the demo");
+  try {
+    return sb::parse_camera_motion(camera);
+  } catch (const std::invalid_argument&) {
+    throw std::invalid_argument("--camera: '" + camera + "' is not orbit, jitter or static");
+  }
 }
 
 void validate(const DemoOptions& o) {
