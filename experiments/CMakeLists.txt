@@ -1,6 +1,6 @@
 # experiments: the `spacevla` command-line tool (demo, anchors, collect; train, eval, report later).
 add_library(spacevla_experiments STATIC anchor_client.cpp demo.cpp anchors_cli.cpp anchored_episode.cpp collect.cpp
-  dataset_stats.cpp progress.cpp)
+  dataset_stats.cpp episode_json.cpp progress.cpp)
 target_include_directories(spacevla_experiments PUBLIC .)
 target_link_libraries(spacevla_experiments
   PUBLIC spacevla_anchor_core spacevla_projection spacevla_wire spacevla_sim_rollout CLI11::CLI11

@@ -27,6 +27,7 @@
 #include "anchor_client.hpp"
 #include "anchored_episode.hpp"
 #include "dataset_stats.hpp"
+#include "episode_json.hpp"
 #include "progress.hpp"
 #include "spacevla/anchor_server/service.hpp"
 #include "spacevla/projection/image_io.hpp"
@@ -43,47 +44,6 @@ namespace {
 
 constexpr uint64_t kAttemptStride = uint64_t{1} << 32;
 constexpr const char* kConfigFile = "collect_config.json";
-
-json pose_json(const Eigen::Isometry3d& T) {
-  const pj::QuatWxyz q = pj::to_wxyz(Eigen::Quaterniond(T.linear()));
-  const Eigen::Vector3d p = T.translation();
-  return {{"p", {p.x(), p.y(), p.z()}}, {"q_wxyz", {q.qw, q.qx, q.qy, q.qz}}};
-}
-
-json camera_json(const pj::Camera& c) {
-  const pj::Intrinsics& k = c.intrinsics;
-  return {{"T_world_cam", pose_json(c.T_world_cam)},
-          {"intrinsics", {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}}}};
-}
-
-json events_json(const sb::TaskEvents& e) {
-  return {{"grasped", e.grasped},   {"grasp_done", e.grasp_done}, {"grasp_success", e.grasp_success},
-          {"released", e.released}, {"placed", e.placed},         {"place_success", e.place_success},
-          {"dropped", e.dropped},   {"timed_out", e.timed_out},   {"done", e.done},
-          {"grasp_distance_m", e.grasp_distance_m},               {"place_distance_m", e.place_distance_m}};
-}
-
-json anchor_json(const v1::Anchor& a) {
-  const v1::Pose& T = a.t_parent_anchor();
-  return {{"anchor_id", a.anchor_id()},
-          {"kind", v1::AnchorKind_Name(a.kind())},
-          {"parent_object_id", a.parent_object_id()},
-          {"T_parent_anchor",
-           {{"p", {T.translation().x(), T.translation().y(), T.translation().z()}},
-            {"q_wxyz", {T.rotation().qw(), T.rotation().qx(), T.rotation().qy(), T.rotation().qz()}}}},
-          {"radius_m", a.radius_m()},
-          {"p_world_initial", {a.p_world().x(), a.p_world().y(), a.p_world().z()}}};
-}
-
-json mask_json(const v1::AnchorMask& m) {
-  return {{"kind", v1::AnchorKind_Name(m.kind())},
-          {"centre_px", {m.centre_u(), m.centre_v()}},
-          {"centre_in_front", m.centre_in_front()},
-          {"occluded", m.occluded()},
-          {"visible_fraction", m.visible_fraction()},
-          {"pixel_count", m.pixel_count()},
-          {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}}};
-}
 
 std::string utc_timestamp() {
   const std::time_t now = std::time(nullptr);

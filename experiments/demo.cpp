@@ -14,6 +14,7 @@
 
 #include "anchor_client.hpp"
 #include "anchored_episode.hpp"
+#include "episode_json.hpp"
 #include "spacevla/anchor_server/service.hpp"
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
@@ -147,21 +148,6 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
 
   for (RayAuthored* a : {&grasp, &place}) a->deviation_m = (vec(a->anchor.p_world()) - a->p_expected).norm();
   return {grasp, place};
-}
-
-json mask_json(const v1::AnchorMask& m) {
-  return {{"pixel_count", m.pixel_count()},
-          {"visible_fraction", m.visible_fraction()},
-          {"occluded", m.occluded()},
-          {"centre_px", {m.centre_u(), m.centre_v()}},
-          {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}}};
-}
-
-json events_json(const sb::TaskEvents& e) {
-  return {{"grasp_done", e.grasp_done},   {"grasp_success", e.grasp_success},       {"released", e.released},
-          {"placed", e.placed},           {"place_success", e.place_success},       {"dropped", e.dropped},
-          {"timed_out", e.timed_out},     {"done", e.done},
-          {"grasp_distance_m", e.grasp_distance_m}, {"place_distance_m", e.place_distance_m}};
 }
 
 // One frame kept for the contact sheet: the tile (scaled, uncaptioned) and what its caption says.
