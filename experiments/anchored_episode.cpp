@@ -32,6 +32,21 @@ v1::MaskMode parse_mask_mode(const std::string& mode) {
   throw std::invalid_argument("--mode: '" + mode + "' is not decal, disk or fixed");
 }
 
+v1::CreateSceneRequest tabletop_scene_request(const std::string& scene_id, const std::string& object_asset,
+                                              const Eigen::Isometry3d& T_world_object) {
+  v1::CreateSceneRequest create;
+  create.set_scene_id(scene_id);
+  v1::SceneObject* table = create.add_objects();
+  table->set_object_id(kTableId);
+  table->set_asset("table");
+  wire::to_proto(table_pose(), table->mutable_t_world_object());
+  v1::SceneObject* object = create.add_objects();
+  object->set_object_id(kObjectId);
+  object->set_asset(object_asset);
+  wire::to_proto(T_world_object, object->mutable_t_world_object());
+  return create;
+}
+
 AnchorMarker::AnchorMarker(AnchorClient& client, std::string scene_id, MarkerOptions options)
     : client_(client), scene_id_(std::move(scene_id)), options_(options) {
   request_.set_scene_id(scene_id_);
@@ -45,16 +60,8 @@ AnchorMarker::AnchorMarker(AnchorClient& client, std::string scene_id, MarkerOpt
 void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& sim) {
   active_ = true;  // so end() deletes the scene, ours or one left over under this id
   end();
-  v1::CreateSceneRequest create;
-  create.set_scene_id(scene_id_);
-  v1::SceneObject* table = create.add_objects();
-  table->set_object_id(kTableId);
-  table->set_asset("table");
-  wire::to_proto(table_pose(), table->mutable_t_world_object());
-  v1::SceneObject* object = create.add_objects();
-  object->set_object_id(kObjectId);
-  object->set_asset(episode.object);
-  wire::to_proto(sim.observation().T_world_object, object->mutable_t_world_object());
+  const v1::CreateSceneRequest create =
+      tabletop_scene_request(scene_id_, episode.object, sim.observation().T_world_object);
   client_.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
   active_ = true;
 

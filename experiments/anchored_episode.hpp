@@ -32,6 +32,11 @@ inline constexpr const char* kNoAnchorInstruction = "Pick up the object and plac
 // "decal" | "disk" | "fixed"; throws std::invalid_argument "--mode: ..." naming the accepted ones.
 v1::MaskMode parse_mask_mode(const std::string& name);
 
+// The anchor-server scene of a tabletop episode: "table" (asset table, at the table frame) and
+// "object" (the episode's object asset at T_world_object).
+v1::CreateSceneRequest tabletop_scene_request(const std::string& scene_id, const std::string& object_asset,
+                                              const Eigen::Isometry3d& T_world_object);
+
 struct MarkerOptions {
   v1::MaskMode mode = v1::DECAL;
   double alpha = 0.5;

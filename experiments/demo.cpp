@@ -107,18 +107,7 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
                                                   const sb::EpisodeInfo& episode,
                                                   const pj::Isometry3d& T_world_object) {
   delete_scene(client, scene_id);
-  v1::CreateSceneRequest create;
-  create.set_scene_id(scene_id);
-  v1::SceneObject* table = create.add_objects();
-  table->set_object_id("table");
-  table->set_asset("table");
-  wire::to_proto(pj::make_pose(pj::Vector3d(sb::kTableFramePos[0], sb::kTableFramePos[1], sb::kTableFramePos[2]),
-                               pj::Quaterniond::Identity()),
-                 table->mutable_t_world_object());
-  v1::SceneObject* object = create.add_objects();
-  object->set_object_id("object");
-  object->set_asset(episode.object);
-  wire::to_proto(T_world_object, object->mutable_t_world_object());
+  const v1::CreateSceneRequest create = tabletop_scene_request(scene_id, episode.object, T_world_object);
   client.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
 
   const pj::Isometry3d T_world_grasp = T_world_object * episode.T_object_grasp;
