@@ -53,7 +53,7 @@ struct CollectOptions {
   double train_fraction = 0.6;
   int max_steps = 300;                 // 30 s at 10 Hz: the task's time limit
   int max_attempts = 3;
-  double expert_step_m = 0.01;         // expert translation per step: ~120 frames per episode (the paper: ~150)
+  double expert_step_m = 0.007;        // expert translation per step: ~146 frames per episode (the paper: ~150)
   std::string server;                  // host:port of a running anchor server; empty = start one in-process
   std::string token;
   std::string dataset_name = "spacevla_tabletop";
