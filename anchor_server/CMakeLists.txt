@@ -1,5 +1,5 @@
 # anchor_server: anchor store (SQLite), AnchorEngine (in-process), AnchorService (gRPC), the binary.
-add_library(spacevla_anchor_core STATIC src/store.cpp src/engine.cpp src/service.cpp)
+add_library(spacevla_anchor_core STATIC src/store.cpp src/event_journal.cpp src/engine.cpp src/service.cpp)
 target_include_directories(spacevla_anchor_core PUBLIC include)
 target_link_libraries(spacevla_anchor_core
   PUBLIC spacevla_wire spacevla_projection spacevla_protos gRPC::grpc++ SQLite::SQLite3 Threads::Threads)

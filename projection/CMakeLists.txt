@@ -3,6 +3,7 @@ add_library(spacevla_projection STATIC
   src/pose.cpp
   src/camera.cpp
   src/mesh.cpp
+  src/mesh_guard.cpp
   src/ray_scene.cpp
   src/anchor_mask.cpp
   src/overlay.cpp

@@ -24,9 +24,11 @@ using grpc::StatusCode;
 
 namespace {
 
-constexpr size_t kMaxEvents = 4096;
 constexpr size_t kMaxAuthorLength = 256;
-const char* const kMeshFormats[] = {"obj", "stl", "ply", "gltf", "glb", "off", "dae", "fbx"};
+// Object scales: below 1 mm per metre a mesh collapses into float noise; above 1000 it is absurd.
+constexpr double kMinScale = 1e-3, kMaxScale = 1e3;
+// Uploads: the formats whose headers mesh loading checks before parsing (projection/mesh.hpp).
+const char* const kMeshFormats[] = {"obj", "stl", "ply", "gltf", "glb", "off"};
 
 Status invalid(const std::string& msg) { return Status(StatusCode::INVALID_ARGUMENT, msg); }
 Status not_found(const std::string& msg) { return Status(StatusCode::NOT_FOUND, msg); }
@@ -41,10 +43,19 @@ std::string check_id(const std::string& id, const std::string& field) {
   if (id.empty() || id.size() > 64) return field + ": must be 1 to 64 characters, got " + std::to_string(id.size());
   for (char c : id) {
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.')) {
-      return field + ": '" + id + "' may only contain letters, digits, '_', '-' and '.'";
+      return field + ": " + wire::quoted(id) + " may only contain letters, digits, '_', '-' and '.'";
     }
   }
   return {};
+}
+
+// Names one run of the engine; stream ids start with it, so a resume token from an earlier run (or
+// another server) is recognised as foreign and answered with a fresh snapshot.
+std::string new_incarnation() {
+  std::random_device rd;
+  std::ostringstream id;
+  id << std::hex << std::setw(8) << std::setfill('0') << rd() << std::setw(8) << rd();
+  return id.str();
 }
 
 std::string new_anchor_id() {
@@ -70,6 +81,7 @@ struct AnchorEngine::SceneState {
   std::vector<StoredObject> objects;   // index = RayScene object index; T_world_object is the stored pose
   pj::RayScene rays;                   // poses as of the last call (stored or per-call overrides)
   std::vector<StoredAnchor> anchors;   // creation order: listings and masks keep it
+  std::shared_ptr<EventJournal> journal;  // appended under `mutex`: its order is the commit order
   // Reused by RenderMasks: no per-step allocation of mask or frame buffers.
   pj::MaskRenderer renderer;
   pj::AnchorMask mask;
@@ -104,7 +116,7 @@ struct AnchorEngine::SceneState {
     for (int k = 0; k < overrides.size(); ++k) {
       const std::string field = "object_poses[" + std::to_string(k) + "]";
       const int i = index(overrides[k].object_id());
-      if (i < 0) return not_found(field + ".object_id: no object '" + overrides[k].object_id() + "' in scene '" + scene_id + "'");
+      if (i < 0) return not_found(field + ".object_id: no object " + wire::quoted(overrides[k].object_id()) + " in scene " + wire::quoted(scene_id));
       if (std::string err = wire::from_proto(overrides[k].t_world_object(), field + ".T_world_object", &poses[i]);
           !err.empty()) {
         return invalid(err);
@@ -158,10 +170,12 @@ struct AnchorEngine::SceneState {
 
 // ---------------------------------------------------------------------------------------------------
 
-AnchorEngine::AnchorEngine(EngineOptions options) : options_(std::move(options)), store_(options_.db_path) {
+AnchorEngine::AnchorEngine(EngineOptions options)
+    : options_(std::move(options)), store_(options_.db_path), incarnation_(new_incarnation()) {
   for (const StoredScene& stored : store_.load_scenes()) {
     auto state = std::make_shared<SceneState>();
     state->scene_id = stored.scene_id;
+    state->journal = new_journal();
     state->stage = static_cast<v1::TaskStage>(stored.stage);
     for (const StoredObject& o : stored.objects) {
       std::shared_ptr<const pj::TriMesh> mesh;
@@ -169,7 +183,7 @@ AnchorEngine::AnchorEngine(EngineOptions options) : options_(std::move(options))
         mesh = o.asset.empty() ? meshes_.from_bytes(store_.get_mesh(o.mesh_key), o.mesh_format, o.scale)
                                : meshes_.from_file(options_.assets_dir + "/meshes/" + o.asset + ".obj", o.scale);
       } catch (const std::exception& e) {
-        throw StoreError("restoring scene '" + stored.scene_id + "' object '" + o.object_id + "': " + e.what());
+        throw StoreError("restoring scene " + wire::quoted(stored.scene_id) + " object " + wire::quoted(o.object_id) + ": " + e.what());
       }
       state->rays.add_object(o.object_id, mesh, o.T_world_object);
       state->objects.push_back(o);
@@ -215,8 +229,10 @@ Status AnchorEngine::load_object(const v1::SceneObject& object, const std::strin
   if (std::string err = check_id(object.object_id(), field + ".object_id"); !err.empty()) return invalid(err);
   stored->object_id = object.object_id();
   const double scale = object.scale() == 0.0 ? 1.0 : object.scale();
-  if (!(std::isfinite(scale) && scale > 0.0 && scale <= 1000.0)) {
-    return invalid(field + ".scale: " + std::to_string(object.scale()) + " must be in (0, 1000]");
+  if (!(std::isfinite(scale) && scale >= kMinScale && scale <= kMaxScale)) {
+    std::ostringstream msg;
+    msg << field << ".scale: " << object.scale() << " must be in [" << kMinScale << ", " << kMaxScale << "]";
+    return invalid(msg.str());
   }
   stored->scale = scale;
   if (object.has_t_world_object()) {
@@ -230,7 +246,7 @@ Status AnchorEngine::load_object(const v1::SceneObject& object, const std::strin
       case v1::SceneObject::kAsset: {
         if (std::string err = check_id(object.asset(), field + ".asset"); !err.empty()) return invalid(err);
         const std::string path = options_.assets_dir + "/meshes/" + object.asset() + ".obj";
-        if (!std::ifstream(path)) return not_found(field + ".asset: no asset '" + object.asset() + "' (looked for " + path + ")");
+        if (!std::ifstream(path)) return not_found(field + ".asset: no asset " + wire::quoted(object.asset()) + " (looked for " + path + ")");
         stored->asset = object.asset();
         *mesh = meshes_.from_file(path, scale);
         return Status::OK;
@@ -239,7 +255,7 @@ Status AnchorEngine::load_object(const v1::SceneObject& object, const std::strin
         const v1::MeshUpload& m = object.mesh();
         const std::string& format = m.format();
         if (std::find(std::begin(kMeshFormats), std::end(kMeshFormats), format) == std::end(kMeshFormats)) {
-          return invalid(field + ".mesh.format: '" + format + "' is not one of obj, stl, ply, gltf, glb, off, dae, fbx");
+          return invalid(field + ".mesh.format: " + wire::quoted(format) + " is not one of obj, stl, ply, gltf, glb, off");
         }
         if (m.data().empty()) return invalid(field + ".mesh.data: is empty");
         if (m.data().size() > meshes_.limits().max_bytes) {
@@ -268,6 +284,7 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
   }
   auto state = std::make_shared<SceneState>();
   state->scene_id = req.scene_id();
+  state->journal = new_journal();
   StoredScene stored{req.scene_id(), v1::PRE_GRASP, now_unix_ms(), {}};
   std::vector<std::pair<std::string, std::string>> uploads;
   for (int i = 0; i < req.objects_size(); ++i) {
@@ -277,7 +294,7 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
     std::shared_ptr<const pj::TriMesh> mesh;
     std::string upload;
     if (Status s = load_object(req.objects(i), field, &o, &mesh, &upload); !s.ok()) return s;
-    if (state->index(o.object_id) >= 0) return invalid(field + ".object_id: '" + o.object_id + "' is used twice");
+    if (state->index(o.object_id) >= 0) return invalid(field + ".object_id: " + wire::quoted(o.object_id) + " is used twice");
     state->rays.add_object(o.object_id, mesh, o.T_world_object);
     if (!upload.empty()) uploads.emplace_back(o.mesh_key, std::move(upload));
     state->objects.push_back(o);
@@ -286,7 +303,7 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
   stored.objects = state->objects;
   std::unique_lock<std::shared_mutex> lock(scenes_mutex_);
   if (scenes_.count(req.scene_id())) {
-    return Status(StatusCode::ALREADY_EXISTS, "scene_id: scene '" + req.scene_id() + "' already exists");
+    return Status(StatusCode::ALREADY_EXISTS, "scene_id: scene " + wire::quoted(req.scene_id()) + " already exists");
   }
   try {
     for (const auto& [key, bytes] : uploads) store_.put_mesh(key, bytes);
@@ -301,7 +318,7 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
 
 Status AnchorEngine::GetScene(const v1::GetSceneRequest& req, v1::Scene* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   state->to_proto(out);
   return Status::OK;
 }
@@ -322,7 +339,7 @@ Status AnchorEngine::ListScenes(const v1::ListScenesRequest&, v1::ListScenesResp
 Status AnchorEngine::DeleteScene(const v1::DeleteSceneRequest& req, v1::DeleteSceneResponse*) {
   std::unique_lock<std::shared_mutex> scenes_lock(scenes_mutex_);
   auto it = scenes_.find(req.scene_id());
-  if (it == scenes_.end()) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (it == scenes_.end()) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   const std::shared_ptr<SceneState> state = it->second;
   // Wait for calls already inside the scene; later ones see `deleted` and answer NOT_FOUND.
   std::lock_guard<std::mutex> lock(state->mutex);
@@ -334,6 +351,8 @@ Status AnchorEngine::DeleteScene(const v1::DeleteSceneRequest& req, v1::DeleteSc
   state->deleted = true;
   scenes_.erase(it);
   scenes_lock.unlock();
+  // Published while the scene's mutex is held, before the journal closes: a watcher drains every
+  // DELETED event and only then learns that the scene is gone.
   for (const StoredAnchor& a : state->anchors) {
     {
       std::lock_guard<std::mutex> index_lock(anchor_index_mutex_);
@@ -343,16 +362,18 @@ Status AnchorEngine::DeleteScene(const v1::DeleteSceneRequest& req, v1::DeleteSc
     event.set_type(v1::AnchorEvent::DELETED);
     event.mutable_anchor()->set_anchor_id(a.anchor_id);
     event.mutable_anchor()->set_scene_id(req.scene_id());
-    publish(req.scene_id(), std::move(event));
+    event.set_stage(state->stage);
+    state->journal->append(std::move(event));
   }
+  state->journal->close_deleted();
   return Status::OK;
 }
 
 Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   if (state->objects.size() >= options_.max_objects_per_scene) {
-    return Status(StatusCode::RESOURCE_EXHAUSTED, "object: scene '" + req.scene_id() + "' already holds the maximum of " +
+    return Status(StatusCode::RESOURCE_EXHAUSTED, "object: scene " + wire::quoted(req.scene_id()) + " already holds the maximum of " +
                                                       std::to_string(options_.max_objects_per_scene) + " objects");
   }
   StoredObject o;
@@ -361,7 +382,7 @@ Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) 
   std::string upload;
   if (Status s = load_object(req.object(), "object", &o, &mesh, &upload); !s.ok()) return s;
   if (state->index(o.object_id) >= 0) {
-    return Status(StatusCode::ALREADY_EXISTS, "object.object_id: '" + o.object_id + "' is already in scene '" + req.scene_id() + "'");
+    return Status(StatusCode::ALREADY_EXISTS, "object.object_id: " + wire::quoted(o.object_id) + " is already in scene " + wire::quoted(req.scene_id()));
   }
   try {
     if (!upload.empty()) store_.put_mesh(o.mesh_key, upload);
@@ -378,12 +399,12 @@ Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) 
 
 Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Scene* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   std::vector<StoredObject> changed;
   for (int k = 0; k < req.object_poses_size(); ++k) {
     const std::string field = "object_poses[" + std::to_string(k) + "]";
     const int i = state->index(req.object_poses(k).object_id());
-    if (i < 0) return not_found(field + ".object_id: no object '" + req.object_poses(k).object_id() + "'");
+    if (i < 0) return not_found(field + ".object_id: no object " + wire::quoted(req.object_poses(k).object_id()));
     StoredObject o = state->objects[static_cast<size_t>(i)];
     if (std::string err = wire::from_proto(req.object_poses(k).t_world_object(), field + ".T_world_object", &o.T_world_object);
         !err.empty()) {
@@ -403,7 +424,7 @@ Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Sc
 
 Status AnchorEngine::SetStage(const v1::SetStageRequest& req, v1::Scene* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   if (!v1::TaskStage_IsValid(req.stage())) return invalid("stage: " + std::to_string(req.stage()) + " is not a TaskStage");
   const v1::TaskStage stage = stage_or_default(req.stage());
   try {
@@ -417,7 +438,7 @@ Status AnchorEngine::SetStage(const v1::SetStageRequest& req, v1::Scene* out) {
     v1::AnchorEvent event;
     event.set_type(v1::AnchorEvent::STAGE_CHANGED);
     event.set_stage(stage);
-    publish(req.scene_id(), std::move(event));
+    state->journal->append(std::move(event));
   }
   state->to_proto(out);
   return Status::OK;
@@ -427,9 +448,9 @@ Status AnchorEngine::SetStage(const v1::SetStageRequest& req, v1::Scene* out) {
 
 Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   if (req.kind() != v1::GRASP && req.kind() != v1::PLACE) {
-    return invalid("kind: " + v1::AnchorKind_Name(req.kind()) + " is not GRASP or PLACE");
+    return invalid("kind: " + wire::enum_text(v1::AnchorKind_Name(req.kind()), req.kind()) + " is not GRASP or PLACE");
   }
   const double radius = req.radius_m() == 0.0 ? options_.default_radius_m : req.radius_m();
   if (!(std::isfinite(radius) && radius > 0.0 && radius <= options_.max_radius_m)) {
@@ -439,9 +460,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
   }
   if (req.author().size() > kMaxAuthorLength) return invalid("author: longer than 256 characters");
 
-  if (state->anchors.size() >= options_.max_anchors_per_scene) {
-    return Status(StatusCode::RESOURCE_EXHAUSTED, "scene '" + req.scene_id() + "' already holds the maximum of " +
-                                                      std::to_string(options_.max_anchors_per_scene) + " anchors");
+  if (!req.anchor_id().empty()) {
+    if (std::string err = check_id(req.anchor_id(), "anchor_id"); !err.empty()) return invalid(err);
   }
   StoredAnchor a;
   a.scene_id = req.scene_id();
@@ -453,8 +473,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
   auto place_by_ray = [&](const pj::Vector3d& origin, const pj::Vector3d& dir, bool attach_to_world,
                           const std::string& field) -> Status {
     if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
-    const pj::RayHit hit = state->rays.cast(origin, dir.normalized());
-    if (!hit.hit) return not_found(field + ": the ray hits nothing in scene '" + req.scene_id() + "'");
+    const pj::RayHit hit = state->rays.cast(origin, dir);  // unit already
+    if (!hit.hit) return not_found(field + ": the ray hits nothing in scene " + wire::quoted(req.scene_id()));
     const pj::Isometry3d T_world_anchor = pj::frame_from_normal(hit.p_world, hit.n_world);
     if (attach_to_world) {
       a.T_parent_anchor = T_world_anchor;
@@ -469,8 +489,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
     case v1::CreateAnchorRequest::kExplicitPose: {
       const v1::ExplicitPlacement& p = req.explicit_pose();
       if (!p.parent_object_id().empty() && state->index(p.parent_object_id()) < 0) {
-        return not_found("explicit_pose.parent_object_id: no object '" + p.parent_object_id() + "' in scene '" +
-                         req.scene_id() + "'");
+        return not_found("explicit_pose.parent_object_id: no object " + wire::quoted(p.parent_object_id()) + " in scene " +
+                         wire::quoted(req.scene_id()));
       }
       if (!p.has_t_parent_anchor()) return invalid("explicit_pose.T_parent_anchor: missing");
       if (std::string err = wire::from_proto(p.t_parent_anchor(), "explicit_pose.T_parent_anchor", &a.T_parent_anchor);
@@ -485,7 +505,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
       if (std::string err = wire::from_proto(req.ray().origin_world(), "ray.origin_world", false, &origin); !err.empty()) {
         return invalid(err);
       }
-      if (std::string err = wire::from_proto(req.ray().direction_world(), "ray.direction_world", true, &dir); !err.empty()) {
+      if (std::string err = wire::direction_from_proto(req.ray().direction_world(), "ray.direction_world", &dir);
+          !err.empty()) {
         return invalid(err);
       }
       if (Status s = place_by_ray(origin, dir, req.ray().attach_to_world(), "ray"); !s.ok()) return s;
@@ -495,6 +516,7 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
       const v1::PixelPlacement& p = req.pixel();
       pj::Camera camera;
       if (std::string err = wire::from_proto(p.camera(), "pixel.camera", &camera); !err.empty()) return invalid(err);
+      if (Status s = check_image_size(p.camera().intrinsics(), "pixel.camera.intrinsics"); !s.ok()) return s;
       const int W = camera.intrinsics.width, H = camera.intrinsics.height;
       if (!(std::isfinite(p.u()) && std::isfinite(p.v()) && p.u() >= -0.5 && p.u() <= W - 0.5 && p.v() >= -0.5 &&
             p.v() <= H - 0.5)) {
@@ -510,7 +532,38 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
       return invalid("placement: set one of explicit_pose, ray or pixel");
   }
 
-  a.anchor_id = new_anchor_id();
+  if (!req.anchor_id().empty()) {
+    // A client-chosen id makes the create safe to retry: the same request answers with the anchor
+    // it created (no second event); a different one under the same id is refused.
+    std::string owner;
+    {
+      std::lock_guard<std::mutex> index_lock(anchor_index_mutex_);
+      auto it = scene_by_anchor_.find(req.anchor_id());
+      if (it != scene_by_anchor_.end()) owner = it->second;
+    }
+    if (!owner.empty() && owner != req.scene_id()) {
+      return Status(StatusCode::ALREADY_EXISTS, "anchor_id: " + wire::quoted(req.anchor_id()) + " is taken in scene " +
+                                                    wire::quoted(owner));
+    }
+    if (const StoredAnchor* existing = state->find_anchor(req.anchor_id())) {
+      const bool same = existing->kind == a.kind && existing->radius_m == a.radius_m && existing->author == a.author &&
+                        existing->parent_object_id == a.parent_object_id &&
+                        existing->T_parent_anchor.isApprox(a.T_parent_anchor, 1e-12);
+      if (!same) {
+        return Status(StatusCode::ALREADY_EXISTS, "anchor_id: " + wire::quoted(req.anchor_id()) +
+                                                      " already exists with another kind, radius, author or pose");
+      }
+      state->to_proto(*existing, out);
+      return Status::OK;
+    }
+    a.anchor_id = req.anchor_id();
+  } else {
+    a.anchor_id = new_anchor_id();
+  }
+  if (state->anchors.size() >= options_.max_anchors_per_scene) {
+    return Status(StatusCode::RESOURCE_EXHAUSTED, "scene " + wire::quoted(req.scene_id()) + " already holds the maximum of " +
+                                                      std::to_string(options_.max_anchors_per_scene) + " anchors");
+  }
   a.created_unix_ms = a.updated_unix_ms = now_unix_ms();
   try {
     store_.upsert_anchor(a);
@@ -527,23 +580,23 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
   event.set_type(v1::AnchorEvent::CREATED);
   *event.mutable_anchor() = *out;
   event.set_stage(state->stage);
-  publish(a.scene_id, std::move(event));
+  state->journal->append(std::move(event));
   return Status::OK;
 }
 
 Status AnchorEngine::GetAnchor(const v1::GetAnchorRequest& req, v1::Anchor* out) {
   std::string scene_id;
   LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
-  if (!state) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
+  if (!state) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
   const StoredAnchor* a = state->find_anchor(req.anchor_id());
-  if (a == nullptr) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
+  if (a == nullptr) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
   state->to_proto(*a, out);
   return Status::OK;
 }
 
 Status AnchorEngine::ListAnchors(const v1::ListAnchorsRequest& req, v1::ListAnchorsResponse* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   if (!v1::AnchorKind_IsValid(req.kind())) return invalid("kind: " + std::to_string(req.kind()) + " is not an AnchorKind");
   for (const StoredAnchor& a : state->anchors) {
     if (req.kind() != v1::ANCHOR_KIND_UNSPECIFIED && a.kind != req.kind()) continue;
@@ -556,9 +609,9 @@ Status AnchorEngine::ListAnchors(const v1::ListAnchorsRequest& req, v1::ListAnch
 Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor* out) {
   std::string scene_id;
   LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
-  if (!state) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
+  if (!state) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
   StoredAnchor* current = state->find_anchor(req.anchor_id());
-  if (current == nullptr) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
+  if (current == nullptr) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
   StoredAnchor a = *current;
   if (req.has_radius_m()) {
     if (!(std::isfinite(req.radius_m()) && req.radius_m() > 0.0 && req.radius_m() <= options_.max_radius_m)) {
@@ -576,7 +629,7 @@ Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor
   };
   if (req.has_parent_object_id()) {
     if (!req.parent_object_id().empty() && state->index(req.parent_object_id()) < 0) {
-      return not_found("parent_object_id: no object '" + req.parent_object_id() + "' in scene '" + scene_id + "'");
+      return not_found("parent_object_id: no object " + wire::quoted(req.parent_object_id()) + " in scene " + wire::quoted(scene_id));
     }
     const pj::Isometry3d T_world_anchor = T_world_stored(a.parent_object_id) * a.T_parent_anchor;
     a.parent_object_id = req.parent_object_id();
@@ -600,15 +653,15 @@ Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor
   event.set_type(v1::AnchorEvent::UPDATED);
   *event.mutable_anchor() = *out;
   event.set_stage(state->stage);
-  publish(scene_id, std::move(event));
+  state->journal->append(std::move(event));
   return Status::OK;
 }
 
 Status AnchorEngine::DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::DeleteAnchorResponse*) {
   std::string scene_id;
   LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
-  if (!state) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
-  if (state->find_anchor(req.anchor_id()) == nullptr) return not_found("anchor_id: no anchor '" + req.anchor_id() + "'");
+  if (!state) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
+  if (state->find_anchor(req.anchor_id()) == nullptr) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
   try {
     store_.delete_anchor(req.anchor_id());
   } catch (const StoreError& e) {
@@ -626,7 +679,7 @@ Status AnchorEngine::DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::Delete
   event.mutable_anchor()->set_anchor_id(req.anchor_id());
   event.mutable_anchor()->set_scene_id(scene_id);
   event.set_stage(state->stage);
-  publish(scene_id, std::move(event));
+  state->journal->append(std::move(event));
   return Status::OK;
 }
 
@@ -634,16 +687,18 @@ Status AnchorEngine::DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::Delete
 
 Status AnchorEngine::Raycast(const v1::RaycastRequest& req, v1::RaycastResponse* out) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   pj::Vector3d origin, dir;
   if (std::string err = wire::from_proto(req.origin_world(), "origin_world", false, &origin); !err.empty()) return invalid(err);
-  if (std::string err = wire::from_proto(req.direction_world(), "direction_world", true, &dir); !err.empty()) return invalid(err);
+  if (std::string err = wire::direction_from_proto(req.direction_world(), "direction_world", &dir); !err.empty()) {
+    return invalid(err);
+  }
   if (!(std::isfinite(req.max_distance_m()) && req.max_distance_m() >= 0.0)) {
     return invalid("max_distance_m: " + std::to_string(req.max_distance_m()) + " must be finite and >= 0");
   }
   const double t_far = req.max_distance_m() == 0.0 ? std::numeric_limits<double>::infinity() : req.max_distance_m();
   if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
-  const pj::RayHit hit = state->rays.cast(origin, dir.normalized(), 0.0, t_far);
+  const pj::RayHit hit = state->rays.cast(origin, dir, 0.0, t_far);
   out->set_hit(hit.hit);
   if (!hit.hit) return Status::OK;
   out->set_object_id(state->rays.object_id(hit.object_index));
@@ -674,26 +729,46 @@ Status decode_frame(const v1::Image& image, int width, int height, cv::Mat3b* fr
   }
   if (image.encoding() == v1::Image::PNG) {
     try {
+      // The size comes from the PNG header: a frame of the wrong size is refused before decoding.
+      const cv::Size size = pj::png_size(image.data());
+      if (size.width != width || size.height != height) {
+        return invalid("rgb: PNG is " + std::to_string(size.width) + "x" + std::to_string(size.height) +
+                       ", camera.intrinsics say " + std::to_string(width) + "x" + std::to_string(height));
+      }
       *frame = pj::decode_png_rgb(image.data());
     } catch (const std::exception& e) {
       return invalid(std::string("rgb.data: ") + e.what());
     }
     if (frame->cols != width || frame->rows != height) {
-      return invalid("rgb: PNG is " + std::to_string(frame->cols) + "x" + std::to_string(frame->rows) +
-                     ", camera.intrinsics say " + std::to_string(width) + "x" + std::to_string(height));
+      return invalid("rgb.data: PNG decoded to " + std::to_string(frame->cols) + "x" + std::to_string(frame->rows) +
+                     ", its header says " + std::to_string(width) + "x" + std::to_string(height));
     }
     return Status::OK;
   }
-  return invalid("rgb.encoding: " + v1::Image::Encoding_Name(image.encoding()) + " is not RAW_RGB8 or PNG");
+  return invalid("rgb.encoding: " + wire::enum_text(v1::Image::Encoding_Name(image.encoding()), image.encoding()) +
+                 " is not RAW_RGB8 or PNG");
 }
 
 }  // namespace
 
-Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out) {
+Status AnchorEngine::check_image_size(const v1::Intrinsics& k, const std::string& field) const {
+  // Checked on the wire's uint32 values: a size that int cannot hold is reported as sent.
+  const uint64_t pixels = static_cast<uint64_t>(k.width()) * k.height();
+  if (pixels > options_.max_image_pixels) {
+    return invalid(field + ": " + std::to_string(k.width()) + "x" + std::to_string(k.height()) + " is " +
+                   std::to_string(pixels) + " pixels, over the limit of " + std::to_string(options_.max_image_pixels) +
+                   " per image");
+  }
+  return Status::OK;
+}
+
+Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out,
+                                 const std::function<bool()>& cancelled) {
   LockedScene state = lock_scene(req.scene_id());
-  if (!state) return not_found("scene_id: no scene '" + req.scene_id() + "'");
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   pj::Camera camera;
   if (std::string err = wire::from_proto(req.camera(), "camera", &camera); !err.empty()) return invalid(err);
+  if (Status s = check_image_size(req.camera().intrinsics(), "camera.intrinsics"); !s.ok()) return s;
   if (!v1::MaskMode_IsValid(req.mode())) return invalid("mode: " + std::to_string(req.mode()) + " is not a MaskMode");
   if (!v1::MaskEncoding_IsValid(req.mask_encoding())) {
     return invalid("mask_encoding: " + std::to_string(req.mask_encoding()) + " is not a MaskEncoding");
@@ -716,7 +791,8 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   // An unset overlay_encoding follows rgb.encoding, which decode_frame checks (and names) itself.
   if (want_frame && req.overlay_encoding() != v1::Image::ENCODING_UNSPECIFIED &&
       frame_encoding != v1::Image::RAW_RGB8 && frame_encoding != v1::Image::PNG) {
-    return invalid("overlay_encoding: " + v1::Image::Encoding_Name(frame_encoding) + " is not RAW_RGB8 or PNG");
+    return invalid("overlay_encoding: " + wire::enum_text(v1::Image::Encoding_Name(frame_encoding), frame_encoding) +
+                   " is not RAW_RGB8 or PNG");
   }
   const int W = camera.intrinsics.width, H = camera.intrinsics.height;
 
@@ -726,9 +802,37 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
   if (req.recapture_fixed()) state->fixed.clear();
 
+  // Bounded work: the pixels DECAL would trace, summed over the drawn anchors, before tracing any.
+  const pj::Isometry3d T_cam_world = camera.T_world_cam.inverse();
+  uint64_t traced_pixels = 0;
+  for (const StoredAnchor& a : state->anchors) {
+    if (!state->drawn(a)) continue;
+    const pj::Vector3d c_cam = T_cam_world * (state->T_world_parent(a) * a.T_parent_anchor.translation());
+    traced_pixels += static_cast<uint64_t>(pj::projected_sphere_roi(camera, c_cam, a.radius_m).area());
+  }
+  if (traced_pixels > options_.max_traced_pixels) {
+    return Status(StatusCode::RESOURCE_EXHAUSTED,
+                  "camera: the drawn anchors cover " + std::to_string(traced_pixels) + " pixels to trace, over the limit of " +
+                      std::to_string(options_.max_traced_pixels) + " per RenderMasks call (fewer or smaller anchors, or a smaller image)");
+  }
+  // Buffers sized for an unusually large frame are freed when the call ends, however it ends.
+  struct ReleaseLargeBuffers {
+    SceneState* state;
+    bool large;
+    ~ReleaseLargeBuffers() {
+      if (!large) return;
+      state->renderer.release();
+      state->mask = pj::AnchorMask{};
+      state->frame.release();
+      std::vector<uint32_t>().swap(state->runs);
+    }
+  } release{state.state.get(), static_cast<uint64_t>(W) * static_cast<uint64_t>(H) > options_.keep_buffers_pixels};
+  const Status kCancelled(StatusCode::CANCELLED, "the client cancelled or its deadline passed");
+
   const std::string size_key = "@" + std::to_string(W) + "x" + std::to_string(H);
   for (const StoredAnchor& stored : state->anchors) {
     if (!state->drawn(stored)) continue;
+    if (cancelled && cancelled()) return kCancelled;
     const StoredAnchor* a = &stored;
     const pj::MaskAnchor anchor{state->T_world_parent(*a) * a->T_parent_anchor.translation(), a->radius_m};
     const pj::AnchorMask* mask = &state->mask;
@@ -737,13 +841,15 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
       const std::string key = a->anchor_id + size_key;
       mask = state->fixed.find(key);
       if (mask == nullptr) {
-        state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask);
+        if (!state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask, cancelled)) {
+          return kCancelled;
+        }
         state->fixed.store(key, state->mask);
         mask = state->fixed.find(key);
       }
     } else {
       const pj::MaskMode mode = req.mode() == v1::DISK ? pj::MaskMode::kDisk : pj::MaskMode::kDecal;
-      state->renderer.render(state->rays, camera, anchor, mode, &state->mask);
+      if (!state->renderer.render(state->rays, camera, anchor, mode, &state->mask, cancelled)) return kCancelled;
     }
 
     v1::AnchorMask* m = out->add_masks();
@@ -789,64 +895,51 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
 
 // ---------------------------------------------------------------------------------------------------
 
-void AnchorEngine::publish(const std::string& scene_id, v1::AnchorEvent event) {
-  {
-    std::lock_guard<std::mutex> lock(events_mutex_);
-    event.set_revision(++revision_);
-    events_.push_back(Event{revision_, scene_id, std::move(event)});
-    if (events_.size() > kMaxEvents) events_.pop_front();
-  }
-  events_cv_.notify_all();
+std::shared_ptr<EventJournal> AnchorEngine::new_journal() {
+  const uint64_t n = ++journals_created_;
+  auto journal = std::make_shared<EventJournal>(incarnation_ + "-" + std::to_string(n), options_.watch_history_events);
+  if (shutdown_) journal->close_shutdown();
+  return journal;
 }
 
-Status AnchorEngine::Snapshot(const std::string& scene_id, std::vector<v1::AnchorEvent>* events, uint64_t* revision) {
-  LockedScene state = lock_scene(scene_id);
-  if (!state) return not_found("scene_id: no scene '" + scene_id + "'");
-  {
-    // Every publish for this scene happens under its mutex, so this revision is exact.
-    std::lock_guard<std::mutex> events_lock(events_mutex_);
-    *revision = revision_;
+Status AnchorEngine::OpenWatch(const v1::WatchAnchorsRequest& req, std::vector<v1::AnchorEvent>* first_events,
+                               std::shared_ptr<const EventJournal>* journal, uint64_t* sequence) {
+  if (shutdown_) return Status(StatusCode::UNAVAILABLE, "the anchor server is shutting down");
+  LockedScene state = lock_scene(req.scene_id());
+  if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
+  *journal = state->journal;
+  const bool resume_asked = !req.stream_id().empty() || req.resume_after_sequence() != 0;
+  if (resume_asked && req.stream_id() == state->journal->stream_id() &&
+      state->journal->can_resume_after(req.resume_after_sequence())) {
+    *sequence = req.resume_after_sequence();
+    return Status::OK;
   }
-  for (const StoredAnchor& a : state->anchors) {
+  // Every append for this scene happens under its mutex, which we hold: the snapshot is exact.
+  *sequence = state->journal->last_sequence();
+  auto marker = [&](v1::AnchorEvent::Type type) {
     v1::AnchorEvent e;
-    e.set_type(v1::AnchorEvent::SNAPSHOT);
-    state->to_proto(a, e.mutable_anchor());
+    e.set_type(type);
     e.set_stage(state->stage);
-    e.set_revision(*revision);
-    events->push_back(std::move(e));
+    e.set_sequence(*sequence);
+    e.set_stream_id(state->journal->stream_id());
+    return e;
+  };
+  if (resume_asked) first_events->push_back(marker(v1::AnchorEvent::RESYNC));
+  for (const StoredAnchor& a : state->anchors) {
+    v1::AnchorEvent e = marker(v1::AnchorEvent::SNAPSHOT);
+    state->to_proto(a, e.mutable_anchor());
+    first_events->push_back(std::move(e));
   }
+  first_events->push_back(marker(v1::AnchorEvent::SYNCED));
   return Status::OK;
 }
 
-bool AnchorEngine::WaitEvents(const std::string& scene_id, uint64_t* revision, std::chrono::milliseconds timeout,
-                              std::vector<v1::AnchorEvent>* events) {
-  std::unique_lock<std::mutex> lock(events_mutex_);
-  const uint64_t after = *revision;
-  events_cv_.wait_for(lock, timeout, [&] { return shutdown_ || revision_ > after; });
-  if (!events_.empty() && events_.front().revision > after + 1) return false;  // fell behind
-  for (const Event& e : events_) {
-    if (e.revision > after && e.scene_id == scene_id) events->push_back(e.event);
-  }
-  *revision = revision_;
-  return true;
-}
-
-bool AnchorEngine::HasScene(const std::string& scene_id) const {
-  std::shared_lock<std::shared_mutex> lock(scenes_mutex_);
-  return scenes_.count(scene_id) > 0;
-}
-
 void AnchorEngine::Shutdown() {
-  {
-    std::lock_guard<std::mutex> lock(events_mutex_);
-    shutdown_ = true;
-  }
-  events_cv_.notify_all();
+  shutdown_ = true;
+  std::shared_lock<std::shared_mutex> lock(scenes_mutex_);
+  for (const auto& [id, state] : scenes_) state->journal->close_shutdown();
 }
 
-bool AnchorEngine::shutting_down() const {
-  std::lock_guard<std::mutex> lock(events_mutex_);
-  return shutdown_;
-}
+bool AnchorEngine::shutting_down() const { return shutdown_; }
 
 }  // namespace spacevla::anchor_server

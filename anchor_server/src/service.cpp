@@ -2,6 +2,9 @@
 
 #include <grpcpp/health_check_service_interface.h>
 
+#include "spacevla/wire/convert.hpp"
+
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -51,34 +54,50 @@ SPACEVLA_ADAPT(ListAnchors, v1::ListAnchorsRequest, v1::ListAnchorsResponse)
 SPACEVLA_ADAPT(UpdateAnchor, v1::UpdateAnchorRequest, v1::Anchor)
 SPACEVLA_ADAPT(DeleteAnchor, v1::DeleteAnchorRequest, v1::DeleteAnchorResponse)
 SPACEVLA_ADAPT(Raycast, v1::RaycastRequest, v1::RaycastResponse)
-SPACEVLA_ADAPT(RenderMasks, v1::RenderMasksRequest, v1::RenderMasksResponse)
 #undef SPACEVLA_ADAPT
+
+Status AnchorServiceImpl::RenderMasks(ServerContext* context, const v1::RenderMasksRequest* req,
+                                      v1::RenderMasksResponse* resp) {
+  if (Status s = admit(context); !s.ok()) return s;
+  // Long traces stop once the client has given up (cancelled, deadline passed, connection gone).
+  return engine_.RenderMasks(*req, resp, [context] { return context->IsCancelled(); });
+}
 
 Status AnchorServiceImpl::WatchAnchors(ServerContext* context, const v1::WatchAnchorsRequest* req,
                                        grpc::ServerWriter<v1::AnchorEvent>* writer) {
   if (Status s = admit(context); !s.ok()) return s;
   std::vector<v1::AnchorEvent> events;
-  uint64_t revision = 0;
-  bool need_snapshot = true;
-  // Polls in short waits so that a cancelled client or a shutdown ends the stream promptly.
-  while (!context->IsCancelled() && !engine_.shutting_down()) {
-    // Checked after the previous batch went out, so the scene's DELETED events reach the client first.
-    if (!need_snapshot && !engine_.HasScene(req->scene_id())) {
-      return Status(StatusCode::NOT_FOUND, "scene_id: scene '" + req->scene_id() + "' was deleted");
-    }
-    events.clear();
-    if (need_snapshot) {
-      if (Status s = engine_.Snapshot(req->scene_id(), &events, &revision); !s.ok()) return s;
-      need_snapshot = false;
-    } else if (!engine_.WaitEvents(req->scene_id(), &revision, std::chrono::milliseconds(200), &events)) {
-      need_snapshot = true;  // fell behind: start over from the current state
-      continue;
-    }
+  std::shared_ptr<const EventJournal> journal;
+  uint64_t sequence = 0;
+  if (Status s = engine_.OpenWatch(*req, &events, &journal, &sequence); !s.ok()) return s;
+  // Events wake the wait at once; the timeout only bounds how late a cancelled client is noticed
+  // (the synchronous API has no cancellation callback).
+  constexpr std::chrono::milliseconds kCancelCheck(100);
+  while (true) {
     for (const v1::AnchorEvent& e : events) {
       if (!writer->Write(e)) return Status(StatusCode::CANCELLED, "the client closed the stream");
     }
+    if (!events.empty()) sequence = std::max(sequence, events.back().sequence());
+    events.clear();
+    if (context->IsCancelled()) return Status(StatusCode::CANCELLED, "the client cancelled the stream");
+    switch (journal->read_after(sequence, kCancelCheck, &events)) {
+      case EventJournal::Read::kEvents:
+      case EventJournal::Read::kTimeout:
+        break;
+      case EventJournal::Read::kFellBehind: {
+        // Too slow a reader: say so, then start over from the current state.
+        v1::WatchAnchorsRequest resume = *req;
+        resume.set_stream_id(journal->stream_id());
+        resume.set_resume_after_sequence(sequence);
+        if (Status s = engine_.OpenWatch(resume, &events, &journal, &sequence); !s.ok()) return s;
+        break;
+      }
+      case EventJournal::Read::kDeleted:
+        return Status(StatusCode::NOT_FOUND, "scene_id: scene " + wire::quoted(req->scene_id()) + " was deleted");
+      case EventJournal::Read::kShutdown:
+        return Status(StatusCode::UNAVAILABLE, "the anchor server is shutting down");
+    }
   }
-  return engine_.shutting_down() ? Status(StatusCode::UNAVAILABLE, "the anchor server is shutting down") : Status::OK;
 }
 
 namespace {

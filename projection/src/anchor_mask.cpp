@@ -11,6 +11,9 @@ namespace {
 // outline, so the sample circle is enlarged by 1/cos(pi/N) to circumscribe it.
 constexpr int kSilhouetteSamples = 32;
 constexpr int kTile = 4;  // ray emission tile, pixels
+// DECAL's second pass traces in batches of this many rays, so its buffer stays small
+// however large the traced region is.
+constexpr size_t kSecondPassBatch = 4096;
 
 void reset_mask(const cv::Rect& roi, AnchorMask* out) {
   out->roi = roi;
@@ -122,19 +125,34 @@ cv::Rect projected_sphere_roi(const Camera& camera, const Vector3d& c_cam, doubl
   return cv::Rect(cv::Point(iu0, iv0), cv::Point(iu1 + 1, iv1 + 1)) & image;
 }
 
-void MaskRenderer::prepare(const Camera& camera) {
-  directions_ = camera.distortion.is_zero() ? nullptr : &table_.directions_for(camera);
+bool MaskRenderer::prepare(const Camera& camera, const std::function<bool()>& cancelled) {
+  directions_ = nullptr;
+  if (!camera.distortion.is_zero()) {
+    directions_ = table_.directions_for(camera, cancelled);
+    if (directions_ == nullptr) return false;
+  }
   const Intrinsics& K = camera.intrinsics;
   width_ = K.width;
   cx_ = static_cast<float>(K.cx);
   cy_ = static_cast<float>(K.cy);
   inv_fx_ = static_cast<float>(1.0 / K.fx);
   inv_fy_ = static_cast<float>(1.0 / K.fy);
+  return true;
 }
 
-void MaskRenderer::render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
-                          AnchorMask* out) {
-  prepare(camera);
+void MaskRenderer::release() {
+  table_.release();
+  directions_ = nullptr;
+  std::vector<int>().swap(row_u_begin_);
+  std::vector<int>().swap(row_u_end_);
+  std::vector<RTCRayHit>().swap(rays_);
+  std::vector<Eigen::Vector3f>().swap(depth_points_);
+  std::vector<uint8_t>().swap(depth_hit_);
+}
+
+bool MaskRenderer::render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
+                          AnchorMask* out, const std::function<bool()>& cancelled) {
+  if (!prepare(camera, cancelled)) return false;
   const Vector3d c_cam = camera.T_world_cam.inverse() * anchor.p_world;
   out->centre_in_front = c_cam.z() > 0;
   if (out->centre_in_front) camera.project_cam(c_cam, &out->centre_px);
@@ -147,10 +165,11 @@ void MaskRenderer::render(const RayScene& scene, const Camera& camera, const Mas
     }
     out->occluded = hidden;
     out->visible_fraction = out->pixel_count > 0 ? 1.0 : 0.0;
-    return;
+    return true;
   }
-  decal(scene, camera, c_cam, anchor, out);
+  if (!decal(scene, camera, c_cam, anchor, out, cancelled)) return false;
   out->occluded = out->centre_in_front && centre_occluded(scene, camera, anchor);
+  return true;
 }
 
 void MaskRenderer::row_intervals(const Camera& camera, const Vector3d& c_cam, double radius_m, const cv::Rect& roi) {
@@ -182,11 +201,11 @@ void MaskRenderer::row_intervals(const Camera& camera, const Vector3d& c_cam, do
   }
 }
 
-void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam,
-                         const MaskAnchor& anchor, AnchorMask* out) {
+bool MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam,
+                         const MaskAnchor& anchor, AnchorMask* out, const std::function<bool()>& cancelled) {
   const cv::Rect roi = projected_sphere_roi(camera, c_cam, anchor.radius_m);
   reset_mask(roi, out);
-  if (roi.area() == 0) return;
+  if (roi.area() == 0) return true;
 
   const Eigen::Matrix3f R_world_cam = camera.T_world_cam.linear().cast<float>();
   const Eigen::Vector3f o_world = camera.T_world_cam.translation().cast<float>();
@@ -200,7 +219,7 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
   const float r_cull = static_cast<float>(anchor.radius_m * (1.0 + 1e-3));
   const float r_cull2 = r_cull * r_cull;
 
-  const size_t max_rays = static_cast<size_t>(roi.area());
+  const size_t max_rays = std::min(static_cast<size_t>(roi.area()), kSecondPassBatch);
   if (rays_.size() < max_rays) rays_.resize(max_rays);
   row_intervals(camera, c_cam, static_cast<double>(r_cull), roi);
 
@@ -224,8 +243,19 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
   }
   BoxAccumulator box;
   size_t n_second = 0;  // rays whose first hit is in front of the sphere: is a decal hidden behind?
+  auto trace_second_pass = [&] {
+    scene.cast_stream(rays_.data(), n_second);
+    for (size_t i = 0; i < n_second; ++i) {
+      const RTCRayHit& rh = rays_[i];
+      if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+      const Eigen::Vector3f p = o_world + rh.ray.tfar * Eigen::Vector3f(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
+      if ((p - c_world).squaredNorm() <= r2) ++out->occluded_pixel_count;
+    }
+    n_second = 0;
+  };
   const int u_end = roi.x + roi.width, v_end = roi.y + roi.height;
   for (int ty = roi.y; ty < v_end; ty += kTile) {
+    if (cancelled && cancelled()) return false;
     // Columns [begin, end) worth testing in each of the tile's rows (empty past the ROI).
     int row_begin[kTile], row_end[kTile];
     for (int r = 0; r < kTile; ++r) {
@@ -287,24 +317,18 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
           box.add(u, v);
         } else if (t < t_enter[l]) {
           // Something in front of the sphere: re-trace the ray's stretch inside the sphere to learn
-          // whether a decal pixel is hidden there (rare; batched as one stream below).
+          // whether a decal pixel is hidden there (rare; batched as streams).
           init_ray(&rays_[n_second++], o_world, dir, std::max(0.0f, t_enter[l]), t_exit[l] * (1.0f + 1e-5f));
+          if (n_second == rays_.size()) trace_second_pass();
         }
       }
     }
   }
   box.write(out);
-  if (n_second > 0) {
-    scene.cast_stream(rays_.data(), n_second);
-    for (size_t i = 0; i < n_second; ++i) {
-      const RTCRayHit& rh = rays_[i];
-      if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
-      const Eigen::Vector3f p = o_world + rh.ray.tfar * Eigen::Vector3f(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
-      if ((p - c_world).squaredNorm() <= r2) ++out->occluded_pixel_count;
-    }
-  }
+  if (n_second > 0) trace_second_pass();
   const int total = out->pixel_count + out->occluded_pixel_count;
   out->visible_fraction = total > 0 ? static_cast<double>(out->pixel_count) / total : 0.0;
+  return true;
 }
 
 void MaskRenderer::disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, AnchorMask* out) {

@@ -61,13 +61,12 @@ std::string check_camera(const Camera& camera, const std::string& prefix) {
     }
     return true;
   };
-  constexpr int kMaxSide = 16384;
-  if (K.width <= 0 || K.width > kMaxSide) {
-    msg << prefix << ".intrinsics.width: " << K.width << " must be in [1, " << kMaxSide << "]";
+  if (K.width <= 0 || K.width > kMaxImageSide) {
+    msg << prefix << ".intrinsics.width: " << K.width << " must be in [1, " << kMaxImageSide << "]";
     return msg.str();
   }
-  if (K.height <= 0 || K.height > kMaxSide) {
-    msg << prefix << ".intrinsics.height: " << K.height << " must be in [1, " << kMaxSide << "]";
+  if (K.height <= 0 || K.height > kMaxImageSide) {
+    msg << prefix << ".intrinsics.height: " << K.height << " must be in [1, " << kMaxImageSide << "]";
     return msg.str();
   }
   if (!positive(K.fx, "fx") || !positive(K.fy, "fy")) return msg.str();
@@ -85,23 +84,32 @@ std::string check_camera(const Camera& camera, const std::string& prefix) {
   return {};
 }
 
-const std::vector<Eigen::Vector3f>& RayTable::directions_for(const Camera& camera) {
+const std::vector<Eigen::Vector3f>* RayTable::directions_for(const Camera& camera, const std::function<bool()>& cancelled) {
   const Intrinsics& K = camera.intrinsics;
   const Distortion& d = camera.distortion;
   const bool same = K.width == intrinsics_.width && K.height == intrinsics_.height && K.fx == intrinsics_.fx &&
                     K.fy == intrinsics_.fy && K.cx == intrinsics_.cx && K.cy == intrinsics_.cy &&
                     d.k1 == distortion_.k1 && d.k2 == distortion_.k2 && d.p1 == distortion_.p1 &&
                     d.p2 == distortion_.p2 && d.k3 == distortion_.k3;
-  if (same && !directions_.empty()) return directions_;
+  if (same && !directions_.empty()) return &directions_;
   intrinsics_ = K;
   distortion_ = d;
   directions_.resize(static_cast<size_t>(K.width) * K.height);
   for (int v = 0; v < K.height; ++v) {
+    if (cancelled && cancelled()) {
+      release();
+      return nullptr;
+    }
     for (int u = 0; u < K.width; ++u) {
       directions_[static_cast<size_t>(v) * K.width + u] = camera.ray_cam(Vector2d(u, v)).cast<float>();
     }
   }
-  return directions_;
+  return &directions_;
+}
+
+void RayTable::release() {
+  std::vector<Eigen::Vector3f>().swap(directions_);
+  intrinsics_ = Intrinsics{};
 }
 
 namespace {

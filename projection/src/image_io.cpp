@@ -1,5 +1,7 @@
 #include "spacevla/projection/image_io.hpp"
 
+#include <cstring>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -36,8 +38,27 @@ void write_png_rgb(const std::string& path, const cv::Mat3b& rgb) {
   if (!ok) throw std::runtime_error("cannot write PNG '" + path + "'");
 }
 
-cv::Mat3b decode_png_rgb(const std::string& bytes) {
+cv::Size png_size(const std::string& bytes) {
   if (bytes.empty()) throw std::runtime_error("PNG data is empty");
+  // 8-byte signature, then the IHDR chunk: length (4), "IHDR", width (4, big-endian), height (4).
+  static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  if (bytes.size() < 24 || std::memcmp(bytes.data(), kSignature, 8) != 0 || bytes.compare(12, 4, "IHDR") != 0) {
+    throw std::runtime_error("data is not a PNG image (no PNG signature and IHDR header)");
+  }
+  auto be32 = [&](size_t at) {
+    const auto* b = reinterpret_cast<const unsigned char*>(bytes.data()) + at;
+    return (uint32_t{b[0]} << 24) | (uint32_t{b[1]} << 16) | (uint32_t{b[2]} << 8) | uint32_t{b[3]};
+  };
+  const uint32_t width = be32(16), height = be32(20);
+  // The PNG specification limits both to 2^31 - 1; zero is invalid.
+  if (width == 0 || height == 0 || width > 0x7FFFFFFFu || height > 0x7FFFFFFFu) {
+    throw std::runtime_error("PNG header declares an invalid size " + std::to_string(width) + "x" + std::to_string(height));
+  }
+  return {static_cast<int>(width), static_cast<int>(height)};
+}
+
+cv::Mat3b decode_png_rgb(const std::string& bytes) {
+  png_size(bytes);  // refuses non-PNG data before imdecode sees it
   const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
   cv::Mat bgr;
   try {

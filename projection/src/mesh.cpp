@@ -6,6 +6,8 @@
 
 #include <cmath>
 #include <cstdio>
+
+#include "mesh_guard.hpp"
 #include <fstream>
 #include <sstream>
 
@@ -46,13 +48,20 @@ TriMesh load_mesh_bytes(const std::string& bytes, const std::string& format, dou
     msg << "mesh scale " << scale << " must be positive and finite";
     throw MeshError(msg.str());
   }
+  if (std::string err = detail::check_declared_sizes(bytes, format); !err.empty()) {
+    throw MeshError("mesh as '" + format + "': " + err);
+  }
   Assimp::Importer importer;
+  // The parser sees the upload and nothing else: no file a mesh names is ever opened. The importer
+  // owns (and deletes) its IO system.
+  const std::string name = "upload." + format;
+  importer.SetIOHandler(new detail::SingleBufferIOSystem(name, bytes));
   // Drop normals, colours and UVs before parsing post-steps: we only need positions and triangles.
   importer.SetPropertyInteger(AI_CONFIG_PP_RVC_FLAGS, aiComponent_NORMALS | aiComponent_TEXCOORDS |
                                                          aiComponent_COLORS | aiComponent_MATERIALS);
   const unsigned flags = aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_RemoveComponent |
                          aiProcess_SortByPType | aiProcess_FindDegenerates | aiProcess_ValidateDataStructure;
-  const aiScene* scene = importer.ReadFileFromMemory(bytes.data(), bytes.size(), flags, format.c_str());
+  const aiScene* scene = importer.ReadFile(name, flags);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     throw MeshError("cannot parse mesh as '" + format + "': " + importer.GetErrorString());
   }

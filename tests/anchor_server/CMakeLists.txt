@@ -24,7 +24,9 @@ target_compile_options(spacevla_test_health_proto PRIVATE -w)
 add_executable(anchor_server_tests
   scene_anchor_test.cpp
   render_test.cpp
-  server_test.cpp)
+  server_test.cpp
+  watch_test.cpp
+  limits_test.cpp)
 target_link_libraries(anchor_server_tests PRIVATE
   spacevla_anchor_core spacevla_test_health_proto opencv_imgcodecs opencv_imgproc GTest::gtest_main gRPC::grpc++)
 target_compile_definitions(anchor_server_tests PRIVATE

@@ -1,5 +1,5 @@
 // The server as a whole: persistence across restarts (in process, and the real binary killed with
-// SIGKILL), damaged stores, bearer-token auth, TLS, WatchAnchors streams and the health service.
+// SIGKILL), damaged stores, bearer-token auth, TLS and the health service (WatchAnchors: watch_test.cpp).
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -220,41 +220,6 @@ TEST(PersistenceTest, ScaledObjectsAndMissingAssetsOnReopen) {
     EXPECT_NE(std::string(e.what()).find("'s'"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("'table'"), std::string::npos) << e.what();
   }
-}
-
-TEST(WatchEngineTest, AWatcherThatFellBehindIsToldToResnapshot) {
-  EngineOptions eo;
-  eo.db_path = ":memory:";
-  eo.assets_dir = SPACEVLA_ASSETS_DIR;
-  AnchorEngine engine(eo);
-  v1::CreateSceneRequest create;
-  create.set_scene_id("s");
-  v1::Scene scene;
-  ASSERT_TRUE(engine.CreateScene(create, &scene).ok());
-  std::vector<v1::AnchorEvent> events;
-  uint64_t revision = 0;
-  ASSERT_TRUE(engine.Snapshot("s", &events, &revision).ok());
-  EXPECT_TRUE(events.empty());
-  // More stage changes than the event log keeps, while the watcher is away.
-  for (int i = 0; i < 5000; ++i) {
-    v1::SetStageRequest stage;
-    stage.set_scene_id("s");
-    stage.set_stage(i % 2 ? v1::PRE_GRASP : v1::POST_GRASP);
-    ASSERT_TRUE(engine.SetStage(stage, &scene).ok());
-  }
-  uint64_t behind = revision;
-  EXPECT_FALSE(engine.WaitEvents("s", &behind, std::chrono::milliseconds(0), &events));
-  // A fresh snapshot catches up; from there on no event is lost.
-  ASSERT_TRUE(engine.Snapshot("s", &events, &revision).ok());
-  v1::SetStageRequest stage;
-  stage.set_scene_id("s");
-  stage.set_stage(v1::POST_GRASP);
-  ASSERT_TRUE(engine.SetStage(stage, &scene).ok());
-  events.clear();
-  ASSERT_TRUE(engine.WaitEvents("s", &revision, std::chrono::milliseconds(0), &events));
-  ASSERT_EQ(events.size(), 1u);
-  EXPECT_EQ(events[0].type(), v1::AnchorEvent::STAGE_CHANGED);
-  EXPECT_EQ(events[0].stage(), v1::POST_GRASP);
 }
 
 // A real store's file, closed cleanly (so everything is in the main file).
@@ -563,160 +528,6 @@ TEST(TlsTest, SelfSignedCertificate) {
   EXPECT_THROW(Harness(dir.file("tls2.db"), options), std::runtime_error);
 }
 
-// ---- WatchAnchors ---------------------------------------------------------------------------------------
-
-TEST_F(ServerTest, WatchAnchorsEventsInOrder) {
-  ASSERT_TRUE(h().create_standard_scene("s"));
-  ASSERT_TRUE(h().create_standard_scene("other"));
-  v1::Anchor first;
-  ASSERT_TRUE(h().grasp_on_handle("s", &first).ok());
-
-  Ctx ctx;
-  v1::WatchAnchorsRequest req;
-  req.set_scene_id("s");
-  auto reader = h().stub().WatchAnchors(&ctx, req);
-  v1::AnchorEvent e;
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::SNAPSHOT);
-  EXPECT_EQ(e.anchor().anchor_id(), first.anchor_id());
-  EXPECT_EQ(e.anchor().SerializeAsString(), first.SerializeAsString());
-  EXPECT_EQ(e.stage(), v1::PRE_GRASP);
-  uint64_t revision = e.revision();
-
-  // Events of another scene are not sent on this stream.
-  v1::Anchor elsewhere;
-  ASSERT_TRUE(h().place_on_table("other", &elsewhere).ok());
-
-  v1::Anchor second;
-  ASSERT_TRUE(h().place_on_table("s", &second).ok());
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::CREATED);
-  EXPECT_EQ(e.anchor().SerializeAsString(), second.SerializeAsString());
-  EXPECT_GT(e.revision(), revision);
-  revision = e.revision();
-
-  v1::UpdateAnchorRequest up;
-  up.set_anchor_id(second.anchor_id());
-  up.set_radius_m(0.04);
-  v1::Anchor updated;
-  ASSERT_TRUE(h().UpdateAnchor(up, &updated).ok());
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::UPDATED);
-  EXPECT_EQ(e.anchor().anchor_id(), second.anchor_id());
-  EXPECT_EQ(e.anchor().radius_m(), 0.04);
-  EXPECT_GT(e.revision(), revision);
-  revision = e.revision();
-
-  v1::SetStageRequest stage;
-  stage.set_scene_id("s");
-  stage.set_stage(v1::POST_GRASP);
-  v1::Scene scene;
-  ASSERT_TRUE(h().SetStage(stage, &scene).ok());
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::STAGE_CHANGED);
-  EXPECT_EQ(e.stage(), v1::POST_GRASP);
-  EXPECT_FALSE(e.has_anchor());
-  EXPECT_GT(e.revision(), revision);
-  revision = e.revision();
-
-  v1::DeleteAnchorRequest del;
-  del.set_anchor_id(first.anchor_id());
-  v1::DeleteAnchorResponse del_out;
-  ASSERT_TRUE(h().DeleteAnchor(del, &del_out).ok());
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::DELETED);
-  EXPECT_EQ(e.anchor().anchor_id(), first.anchor_id());
-  EXPECT_EQ(e.anchor().scene_id(), "s");
-  EXPECT_GT(e.revision(), revision);
-
-  // Cancelling the client context ends the stream.
-  ctx.TryCancel();
-  while (reader->Read(&e)) {
-  }
-  EXPECT_EQ(reader->Finish().error_code(), StatusCode::CANCELLED);
-}
-
-TEST_F(ServerTest, WatchAnchorsSnapshotHasOneEventPerAnchor) {
-  ASSERT_TRUE(h().create_standard_scene("s"));
-  std::vector<std::string> ids;
-  for (int i = 0; i < 3; ++i) {
-    v1::Anchor a;
-    ASSERT_TRUE(h().place_on_table("s", &a).ok());
-    ids.push_back(a.anchor_id());
-  }
-  Ctx ctx;
-  v1::WatchAnchorsRequest req;
-  req.set_scene_id("s");
-  auto reader = h().stub().WatchAnchors(&ctx, req);
-  std::vector<std::string> got;
-  uint64_t revision = 0;
-  v1::AnchorEvent e;
-  for (int i = 0; i < 3; ++i) {
-    ASSERT_TRUE(reader->Read(&e));
-    EXPECT_EQ(e.type(), v1::AnchorEvent::SNAPSHOT);
-    if (i > 0) {
-      EXPECT_EQ(e.revision(), revision) << "snapshot events share the revision they reflect";
-    }
-    revision = e.revision();
-    got.push_back(e.anchor().anchor_id());
-  }
-  EXPECT_EQ(got, ids);
-  v1::Anchor more;
-  ASSERT_TRUE(h().grasp_on_handle("s", &more).ok());
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::CREATED);
-  EXPECT_EQ(e.anchor().anchor_id(), more.anchor_id());
-  EXPECT_GT(e.revision(), revision);
-  ctx.TryCancel();
-  while (reader->Read(&e)) {
-  }
-  reader->Finish();
-}
-
-TEST_F(ServerTest, WatchAnchorsUnknownSceneIsNotFound) {
-  Ctx ctx;
-  v1::WatchAnchorsRequest req;
-  req.set_scene_id("nope");
-  auto reader = h().stub().WatchAnchors(&ctx, req);
-  v1::AnchorEvent e;
-  EXPECT_FALSE(reader->Read(&e));
-  EXPECT_STATUS(reader->Finish(), StatusCode::NOT_FOUND, "scene_id");
-}
-
-// Opens a WatchAnchors stream on `scene_id` and reads its first event into `first` (type
-// TYPE_UNSPECIFIED when the stream ended at once).
-std::unique_ptr<grpc::ClientReader<v1::AnchorEvent>> watch(v1::AnchorService::Stub& stub, grpc::ClientContext* ctx,
-                                                           const std::string& scene_id, v1::AnchorEvent* first) {
-  v1::WatchAnchorsRequest req;
-  req.set_scene_id(scene_id);
-  auto reader = stub.WatchAnchors(ctx, req);
-  if (!reader->Read(first)) first->Clear();
-  return reader;
-}
-
-TEST_F(ServerTest, WatchAnchorsEndsWithNotFoundWhenTheSceneIsDeleted) {
-  ASSERT_TRUE(h().create_standard_scene("s"));
-  v1::Anchor a;
-  ASSERT_TRUE(h().grasp_on_handle("s", &a).ok());
-  Ctx ctx(30);
-  v1::AnchorEvent e;
-  auto reader = watch(h().stub(), &ctx, "s", &e);
-  ASSERT_EQ(e.type(), v1::AnchorEvent::SNAPSHOT);
-  {
-    Ctx del_ctx;
-    v1::DeleteSceneRequest del;
-    del.set_scene_id("s");
-    v1::DeleteSceneResponse resp;
-    ASSERT_TRUE(h().stub().DeleteScene(&del_ctx, del, &resp).ok());
-  }
-  // The anchor's DELETED event arrives first, then the stream ends: the scene is gone.
-  ASSERT_TRUE(reader->Read(&e));
-  EXPECT_EQ(e.type(), v1::AnchorEvent::DELETED);
-  EXPECT_EQ(e.anchor().anchor_id(), a.anchor_id());
-  EXPECT_FALSE(reader->Read(&e));
-  EXPECT_STATUS(reader->Finish(), StatusCode::NOT_FOUND, "was deleted");
-}
-
 TEST_F(ServerTest, DeleteSceneRacingCreateAnchorNeverAnswersInternal) {
   for (int round = 0; round < 5; ++round) {
     const std::string scene = "race" + std::to_string(round);
@@ -759,24 +570,6 @@ TEST_F(ServerTest, DeleteSceneRacingCreateAnchorNeverAnswersInternal) {
     }
     EXPECT_TRUE(deleted);
   }
-}
-
-TEST_F(ServerTest, ServerShutdownEndsOpenStreams) {
-  ASSERT_TRUE(h().create_standard_scene("s"));
-  v1::Anchor a;
-  ASSERT_TRUE(h().grasp_on_handle("s", &a).ok());
-  Ctx ctx(30);
-  v1::AnchorEvent e;
-  auto reader = watch(h().stub(), &ctx, "s", &e);
-  ASSERT_EQ(e.type(), v1::AnchorEvent::SNAPSHOT);
-  std::thread stopper([&] { h().server().Shutdown(); });
-  while (reader->Read(&e)) {
-  }
-  const Status s = reader->Finish();
-  stopper.join();
-  EXPECT_NE(s.error_code(), StatusCode::DEADLINE_EXCEEDED) << "the stream must end before the client's deadline";
-  EXPECT_EQ(s.error_code(), StatusCode::UNAVAILABLE) << describe(s);
-  EXPECT_NE(s.error_message().find("shutting down"), std::string::npos) << describe(s);
 }
 
 // ---- health ---------------------------------------------------------------------------------------------

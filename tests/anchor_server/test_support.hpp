@@ -190,6 +190,7 @@ inline std::string binary_stl_box(const pj::Vector3d& lo, const pj::Vector3d& hi
 // ---- an engine + server + stub on loopback -----------------------------------------------------------
 
 struct HarnessOptions {
+  size_t watch_history_events = EngineOptions{}.watch_history_events;
   std::string bearer_token;
   std::string tls_cert_file;
   std::string tls_key_file;
@@ -201,6 +202,7 @@ class Harness {
     EngineOptions eo;
     eo.db_path = db_path;
     eo.assets_dir = SPACEVLA_ASSETS_DIR;
+    eo.watch_history_events = options.watch_history_events;
     engine_ = std::make_unique<AnchorEngine>(eo);
     ServerConfig config;
     config.listen_address = "127.0.0.1:0";

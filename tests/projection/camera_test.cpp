@@ -152,24 +152,39 @@ TEST(Camera, RayTableMatchesRayCamAndRebuildsOnChange) {
   Camera cam = pinhole(48, 36, 40);
   cam.distortion = random_distortion(rng, 0.5);
   RayTable table;
-  const auto& dirs = table.directions_for(cam);
+  const auto& dirs = *table.directions_for(cam);
   ASSERT_EQ(dirs.size(), 48u * 36u);
   for (int v = 0; v < 36; ++v)
     for (int u = 0; u < 48; ++u)
       ASSERT_LT((dirs[v * 48 + u].cast<double>() - cam.ray_cam(Vector2d(u, v))).norm(), 1e-6);
   // Same camera (even with a new pose): no change.
   cam.T_world_cam = random_pose(rng, 1.0);
-  const Eigen::Vector3f corner = table.directions_for(cam)[0];
+  const Eigen::Vector3f corner = (*table.directions_for(cam))[0];
   EXPECT_EQ(corner, dirs[0]);
   // New distortion: the table follows.
   cam.distortion.k1 += 0.2;
-  const auto& dirs2 = table.directions_for(cam);
+  const auto& dirs2 = *table.directions_for(cam);
   EXPECT_LT((dirs2[0].cast<double>() - cam.ray_cam(Vector2d(0, 0))).norm(), 1e-6);
   EXPECT_GT((dirs2[0] - corner).norm(), 1e-4f);
   // New size: the table follows.
   cam.intrinsics.width = 20;
   cam.intrinsics.height = 10;
-  EXPECT_EQ(table.directions_for(cam).size(), 200u);
+  EXPECT_EQ(table.directions_for(cam)->size(), 200u);
+}
+
+TEST(Camera, RayTableRebuildCanBeCancelledAndLeavesNothingHalfBuilt) {
+  std::mt19937_64 rng(6);
+  Camera cam = pinhole(48, 36, 40);
+  cam.distortion = random_distortion(rng, 0.5);
+  RayTable table;
+  int polls = 0;
+  EXPECT_EQ(table.directions_for(cam, [&] { return ++polls > 3; }), nullptr);
+  EXPECT_EQ(polls, 4) << "polled once per row until the answer was yes";
+  // The next call builds the whole table again.
+  const std::vector<Eigen::Vector3f>* dirs = table.directions_for(cam);
+  ASSERT_NE(dirs, nullptr);
+  ASSERT_EQ(dirs->size(), 48u * 36u);
+  EXPECT_LT(((*dirs)[35 * 48 + 47].cast<double>() - cam.ray_cam(Vector2d(47, 35))).norm(), 1e-6);
 }
 
 // ---- MuJoCo convention -------------------------------------------------------------------------------

@@ -12,6 +12,7 @@
 #include <random>
 #include <set>
 #include <sstream>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "spacevla/projection/mesh.hpp"
@@ -315,4 +316,62 @@ TEST(MeshAssets, EveryCommittedObjLoadsWithTheManifestBounds) {
 }
 
 }  // namespace
+// A few hundred hostile bytes must cost no more than reading them: every size a header declares is
+// checked against the data before a parser allocates for it, and no mesh can make the loader open
+// a file (an outside tester's 30-byte GLB claiming a 4 GB chunk took 30 s and 4.2 GB).
+TEST(MeshHostile, DeclaredSizesBeyondTheDataAreRefusedBeforeParsing) {
+  auto le32 = [](uint32_t v) {
+    std::string b(4, '\0');
+    for (int i = 0; i < 4; ++i) b[static_cast<size_t>(i)] = static_cast<char>((v >> (8 * i)) & 0xFF);
+    return b;
+  };
+  struct Case {
+    std::string name, format, bytes, needle;
+  };
+  std::vector<Case> cases = {
+      {"GLB chunk claims 4 GB", "glb", "glTF" + le32(2) + le32(30) + le32(0xFFFFFFF0u) + le32(0x4E4F534Au) + "xx",
+       "chunk 0 length declares 4294967280 bytes"},
+      {"GLB header length lies", "glb", "glTF" + le32(2) + le32(1u << 30) + le32(4) + le32(0x4E4F534Au) + "{}  ",
+       "header length declares 1073741824"},
+      {"glTF buffer names a file", "gltf", R"({"asset":{"version":"2.0"},"buffers":[{"uri":"/etc/passwd","byteLength":10}]})",
+       "buffers[0].uri: only embedded data: URIs"},
+      {"glTF buffer names /dev/zero", "gltf", R"({"asset":{"version":"2.0"},"buffers":[{"uri":"/dev/zero","byteLength":10}]})",
+       "data: URIs"},
+      {"glTF accessor count huge", "gltf",
+       R"({"asset":{"version":"2.0"},"accessors":[{"componentType":5126,"type":"VEC3","count":4000000000}]})",
+       "accessors[0]"},
+      {"glTF buffer byteLength huge", "gltf",
+       R"({"asset":{"version":"2.0"},"buffers":[{"uri":"data:application/octet-stream;base64,AAAA","byteLength":4000000000}]})",
+       "buffers[0].byteLength declares 4000000000"},
+      {"PLY vertex count huge", "ply",
+       "ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\n"
+       "property float z\nend_header\n\0\0\0\0",
+       "PLY header declares 4000000000 elements"},
+      {"binary STL triangle count huge", "stl", std::string(80, 'x') + le32(0xFFFFFFFFu) + std::string(50, '\0'),
+       "triangle count 4294967295"},
+      {"OFF counts huge", "off", "OFF\n999999999 999999999 0\n0 0 0\n", "OFF header declares 999999999"},
+  };
+  cases[0].bytes.resize(30);
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string msg = mesh_error_of([&] { load_mesh_bytes(c.bytes, c.format, 1.0); });
+    EXPECT_NE(msg.find(c.needle), std::string::npos) << msg;
+    EXPECT_NE(msg.find("'" + c.format + "'"), std::string::npos) << "names the format: " << msg;
+  }
+}
+
+TEST(MeshHostile, AMeshNeverMakesTheLoaderOpenAFile) {
+  // An OBJ whose material library is /dev/zero (endless) or a FIFO (blocks forever): the geometry
+  // loads, the named files are never opened.
+  const std::string fifo = (fs::temp_directory_path() / ("spacevla_mesh_fifo_" + std::to_string(::getpid()))).string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  for (const std::string& lib : {std::string("/dev/zero"), fifo}) {
+    SCOPED_TRACE(lib);
+    const std::string obj = "mtllib " + lib + "\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3\n";
+    const TriMesh mesh = load_mesh_bytes(obj, "obj", 1.0);
+    EXPECT_EQ(mesh.triangles.size(), 1u);
+  }
+  ::unlink(fifo.c_str());
+}
+
 }  // namespace spacevla::projection

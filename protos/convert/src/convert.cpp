@@ -46,9 +46,23 @@ void to_proto(const pj::Camera& camera, v1::CameraModel* out) {
 std::string from_proto(const v1::Vec3& v, const std::string& field, bool require_nonzero, pj::Vector3d* out) {
   *out = from_proto(v);
   if (std::string err = pj::check_finite(*out, field); !err.empty()) return err;
-  if (require_nonzero && out->squaredNorm() < 1e-24) return field + ": must have non-zero length";
+  if (require_nonzero && out->cwiseAbs().maxCoeff() == 0.0) return field + ": must have non-zero length";
   return {};
 }
+
+std::string direction_from_proto(const v1::Vec3& v, const std::string& field, pj::Vector3d* unit_out) {
+  pj::Vector3d d;
+  if (std::string err = from_proto(v, field, true, &d); !err.empty()) return err;
+  *unit_out = (d / d.cwiseAbs().maxCoeff()).normalized();
+  return {};
+}
+
+std::string quoted(const std::string& value, size_t max_chars) {
+  if (value.size() <= max_chars) return "'" + value + "'";
+  return "'" + value.substr(0, max_chars) + "...' (" + std::to_string(value.size()) + " bytes)";
+}
+
+std::string enum_text(const std::string& name, int value) { return name.empty() ? std::to_string(value) : name; }
 
 std::string from_proto(const v1::Pose& pose, const std::string& field, pj::Isometry3d* out) {
   pj::Vector3d t;
@@ -68,9 +82,14 @@ std::string from_proto(const v1::CameraModel& camera, const std::string& field, 
   if (!camera.has_intrinsics()) return field + ".intrinsics: missing";
   if (!camera.has_t_world_cam()) return field + ".T_world_cam: missing";
   const v1::Intrinsics& k = camera.intrinsics();
-  out->intrinsics = pj::Intrinsics{static_cast<int>(std::min<uint32_t>(k.width(), 1u << 30)),
-                                   static_cast<int>(std::min<uint32_t>(k.height(), 1u << 30)),
-                                   k.fx(), k.fy(), k.cx(), k.cy()};
+  // Sizes travel as uint32, the camera model holds int: report an oversize value as it was sent.
+  for (const auto& [value, name] : {std::pair{k.width(), "width"}, std::pair{k.height(), "height"}}) {
+    if (value > static_cast<uint32_t>(pj::kMaxImageSide)) {
+      return field + ".intrinsics." + name + ": " + std::to_string(value) + " must be in [1, " +
+             std::to_string(pj::kMaxImageSide) + "]";
+    }
+  }
+  out->intrinsics = pj::Intrinsics{static_cast<int>(k.width()), static_cast<int>(k.height()), k.fx(), k.fy(), k.cx(), k.cy()};
   const v1::Distortion& d = camera.distortion();
   out->distortion = pj::Distortion{d.k1(), d.k2(), d.p1(), d.p2(), d.k3()};
   if (std::string err = from_proto(camera.t_world_cam(), field + ".T_world_cam", &out->T_world_cam); !err.empty()) {

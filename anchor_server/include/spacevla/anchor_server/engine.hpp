@@ -11,10 +11,9 @@
 
 #include <grpcpp/support/status.h>
 
-#include <chrono>
-#include <condition_variable>
+#include <atomic>
 #include <cstdint>
-#include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -23,6 +22,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "spacevla/anchor_server/event_journal.hpp"
 #include "spacevla/anchor_server/store.hpp"
 #include "spacevla/projection/mesh.hpp"
 #include "spacevla/v1/anchor.pb.h"
@@ -36,6 +36,11 @@ struct EngineOptions {
   double max_radius_m = 1.0;           // radii above this are rejected as absurd
   size_t max_objects_per_scene = 256;
   size_t max_anchors_per_scene = 1024;
+  size_t watch_history_events = 4096;  // per scene; a watcher further behind gets RESYNC + a snapshot
+  // Bounded work per request (each check happens before the work it bounds).
+  uint64_t max_image_pixels = 4u << 20;          // camera width x height (e.g. 2048 x 2048, 2560 x 1600)
+  uint64_t max_traced_pixels = 16u << 20;        // RenderMasks: DECAL pixels traced, summed over anchors
+  uint64_t keep_buffers_pixels = 1u << 20;       // buffers of larger frames are freed after the call
 };
 
 class AnchorEngine {
@@ -60,17 +65,18 @@ class AnchorEngine {
   grpc::Status DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::DeleteAnchorResponse* out);
 
   grpc::Status Raycast(const v1::RaycastRequest& req, v1::RaycastResponse* out);
-  grpc::Status RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out);
+  // `cancelled` (optional) is polled while masks are traced: a cancelled or expired call stops
+  // within a few milliseconds and answers CANCELLED.
+  grpc::Status RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out,
+                           const std::function<bool()>& cancelled = {});
 
-  // WatchAnchors support. Snapshot: one SNAPSHOT event per current anchor of the scene, and the
-  // revision it reflects. WaitEvents: appends the scene's events after *revision, waiting up to
-  // `timeout` for any event, and advances *revision to the latest one seen; false when the caller
-  // fell too far behind (events were dropped) and must take a new snapshot.
-  grpc::Status Snapshot(const std::string& scene_id, std::vector<v1::AnchorEvent>* events, uint64_t* revision);
-  bool WaitEvents(const std::string& scene_id, uint64_t* revision, std::chrono::milliseconds timeout,
-                  std::vector<v1::AnchorEvent>* events);
-  bool HasScene(const std::string& scene_id) const;
-  // Wakes every waiter; WaitEvents returns at once from then on.
+  // WatchAnchors support. Opens a watch on the request's scene: either a resume (the request's
+  // stream_id and resume_after_sequence name events the scene's journal still holds; *first_events
+  // stays empty) or a fresh snapshot (RESYNC when a resume was asked for and cannot be served, one
+  // SNAPSHOT per anchor, SYNCED). *journal and *sequence are where the watcher reads on from.
+  grpc::Status OpenWatch(const v1::WatchAnchorsRequest& req, std::vector<v1::AnchorEvent>* first_events,
+                         std::shared_ptr<const EventJournal>* journal, uint64_t* sequence);
+  // Ends every watch (their journals report kShutdown) and refuses new ones.
   void Shutdown();
   bool shutting_down() const;
 
@@ -90,7 +96,8 @@ class AnchorEngine {
   LockedScene lock_scene_of_anchor(const std::string& anchor_id, std::string* scene_id) const;
   grpc::Status load_object(const v1::SceneObject& object, const std::string& field, StoredObject* stored,
                            std::shared_ptr<const projection::TriMesh>* mesh, std::string* upload);
-  void publish(const std::string& scene_id, v1::AnchorEvent event);
+  std::shared_ptr<EventJournal> new_journal();
+  grpc::Status check_image_size(const v1::Intrinsics& k, const std::string& field) const;
 
   EngineOptions options_;
   AnchorStore store_;
@@ -101,16 +108,9 @@ class AnchorEngine {
   mutable std::mutex anchor_index_mutex_;  // innermost lock
   std::unordered_map<std::string, std::string> scene_by_anchor_;
 
-  mutable std::mutex events_mutex_;
-  std::condition_variable events_cv_;
-  struct Event {
-    uint64_t revision;
-    std::string scene_id;
-    v1::AnchorEvent event;
-  };
-  std::deque<Event> events_;  // the most recent kMaxEvents
-  uint64_t revision_ = 0;
-  bool shutdown_ = false;
+  const std::string incarnation_;            // random per engine: stream ids never repeat across runs
+  std::atomic<uint64_t> journals_created_{0};
+  std::atomic<bool> shutdown_{false};
 };
 
 }  // namespace spacevla::anchor_server

@@ -11,6 +11,7 @@
 #include <embree3/rtcore.h>
 
 #include <cmath>
+#include <functional>
 #include <map>
 #include <opencv2/core.hpp>
 #include <string>
@@ -53,8 +54,12 @@ struct AnchorMask {
 class MaskRenderer {
  public:
   // DECAL or DISK (FIXED is DECAL captured once: see FixedMaskStore). `scene` must be committed.
-  void render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
-              AnchorMask* out);
+  // `cancelled`, when set, is polled between rows of ray tiles (and of a distorted camera's ray
+  // table); true abandons the mask and render returns false (*out is then unspecified).
+  bool render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
+              AnchorMask* out, const std::function<bool()>& cancelled = {});
+  // Returns every buffer's memory (after an unusually large request); the next call re-allocates.
+  void release();
 
   // The naive baseline, for benchmarks and cross-checks: a full-frame first-hit depth pass, then the
   // same per-pixel DECAL test for any number of anchors.
@@ -62,13 +67,13 @@ class MaskRenderer {
   void decal_from_depth_pass(const Camera& camera, const MaskAnchor& anchor, AnchorMask* out) const;
 
  private:
-  void decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor,
-             AnchorMask* out);
+  bool decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor,
+             AnchorMask* out, const std::function<bool()>& cancelled);
   void row_intervals(const Camera& camera, const Vector3d& c_cam, double radius_m, const cv::Rect& roi);
   void disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, AnchorMask* out);
   // Per-call camera set-up for direction(): the ray table for distorted cameras, pinhole constants
   // otherwise.
-  void prepare(const Camera& camera);
+  bool prepare(const Camera& camera, const std::function<bool()>& cancelled = {});
   // Unit ray direction through pixel (u, v), camera frame. Division-free on the pinhole path: it runs
   // once per traced pixel.
   Eigen::Vector3f direction(int u, int v) const {
@@ -83,7 +88,7 @@ class MaskRenderer {
   int width_ = 0;
   float cx_ = 0, cy_ = 0, inv_fx_ = 1, inv_fy_ = 1;
   std::vector<int> row_u_begin_, row_u_end_;  // DECAL: per ROI row, the columns whose rays can meet the sphere
-  std::vector<RTCRayHit> rays_;     // DECAL's second (occlusion) pass and the depth pass
+  std::vector<RTCRayHit> rays_;     // DECAL's second (occlusion) pass, in batches; the depth pass
   std::vector<Eigen::Vector3f> depth_points_;  // depth_pass: first-hit world point per pixel
   std::vector<uint8_t> depth_hit_;
 };

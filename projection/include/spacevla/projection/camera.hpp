@@ -6,11 +6,15 @@
 #pragma once
 
 #include <string>
+#include <functional>
 #include <vector>
 
 #include "spacevla/projection/pose.hpp"
 
 namespace spacevla::projection {
+
+// Largest image side a camera may have (check_camera); servers cap width x height lower still.
+inline constexpr int kMaxImageSide = 16384;
 
 struct Intrinsics {
   int width = 0;   // pixels
@@ -56,7 +60,11 @@ std::string check_camera(const Camera& camera, const std::string& prefix);
 class RayTable {
  public:
   // Returns the table for `camera`, rebuilding it when needed. Row-major, width*height entries.
-  const std::vector<Eigen::Vector3f>& directions_for(const Camera& camera);
+  // `cancelled`, when set, is polled once per row while rebuilding: a true answer abandons the
+  // table (nothing half-built is kept) and returns nullptr.
+  const std::vector<Eigen::Vector3f>* directions_for(const Camera& camera, const std::function<bool()>& cancelled = {});
+  // Frees the table (a large camera's table is width*height*12 bytes).
+  void release();
 
  private:
   Intrinsics intrinsics_{};

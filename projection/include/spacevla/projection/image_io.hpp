@@ -16,6 +16,10 @@ namespace spacevla::projection {
 void write_png_rgb(const std::string& path, const cv::Mat3b& rgb);
 std::string encode_png_rgb(const cv::Mat3b& rgb);
 std::string encode_png_gray(const cv::Mat1b& gray);
+// Width x height from a PNG's signature and IHDR chunk, read without decoding: callers check sizes
+// against their limits before paying for a decode. Throws std::runtime_error when `bytes` is no PNG.
+cv::Size png_size(const std::string& bytes);
+// Decodes PNG data only (the signature is checked first: other formats imdecode knows are refused).
 cv::Mat3b decode_png_rgb(const std::string& bytes);
 cv::Mat3b read_png_rgb(const std::string& path);  // any format imread knows, as RGB
 
