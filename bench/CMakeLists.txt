@@ -14,3 +14,7 @@ target_compile_definitions(bench_sim PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASS
 add_executable(bench_collect bench_collect.cpp)
 target_link_libraries(bench_collect PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
 target_compile_definitions(bench_collect PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+
+add_executable(bench_loop_marks bench_loop_marks.cpp)
+target_link_libraries(bench_loop_marks PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_loop_marks PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")

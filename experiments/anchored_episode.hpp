@@ -24,7 +24,7 @@
 
 namespace spacevla::experiments {
 
-// The instructions of DESIGN.md §6: with anchors, and for the no-anchor baseline.
+// The instructions of docs/DESIGN.md §6: with anchors, and for the no-anchor baseline.
 inline constexpr const char* kAnchorInstruction =
     "Pick up the object by the green region and place it on the blue region.";
 inline constexpr const char* kNoAnchorInstruction = "Pick up the object and place it on the table.";
@@ -59,6 +59,8 @@ class AnchorMarker {
   const v1::Anchor& grasp_anchor() const { return grasp_; }
   const v1::Anchor& place_anchor() const { return place_; }
   const std::string& scene_id() const { return scene_id_; }
+  // The RenderMasks request of the last mark() (benchmarks replay it).
+  const v1::RenderMasksRequest& last_request() const { return request_; }
 
  private:
   AnchorClient& client_;

@@ -1,4 +1,4 @@
-// `spacevla collect`: expert demonstrations in the paper's dataset layout (DESIGN.md §6).
+// `spacevla collect`: expert demonstrations in the paper's dataset layout (docs/DESIGN.md §6).
 //
 // For each episode index i in [0, N): the Simulator's randomized episode for seed base + i (object,
 // pose, grasp affordance, place spot; camera mode drawn from the seed unless fixed), run by the

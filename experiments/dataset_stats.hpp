@@ -1,4 +1,4 @@
-// Action statistics in OpenVLA's dataset_statistics.json layout (DESIGN.md §6):
+// Action statistics in OpenVLA's dataset_statistics.json layout (docs/DESIGN.md §6):
 //   {name: {action: {mean, std, min, max, q01, q99, mask}, num_transitions, num_trajectories}}
 // mean/std per dimension (population std), q01/q99 the 1st/99th percentiles with linear
 // interpolation between order statistics (numpy's default), mask true for the dimensions OpenVLA

@@ -112,7 +112,7 @@ struct AnchorEngine::SceneState {
   // Puts every object at its stored pose, overridden by `overrides` (this call only), and commits.
   Status apply_poses(const google::protobuf::RepeatedPtrField<v1::ObjectState>& overrides) {
     std::vector<pj::Isometry3d> poses(objects.size());
-    for (size_t i = 0; i < objects.size(); ++i) poses[i] = objects[i].T_world_object;
+    for (size_t i = 0; i < objects.size(); ++i) poses[i] = objects[i].T_world_object.T;
     for (int k = 0; k < overrides.size(); ++k) {
       const std::string field = "object_poses[" + std::to_string(k) + "]";
       const int i = index(overrides[k].object_id());
@@ -132,7 +132,7 @@ struct AnchorEngine::SceneState {
     out->set_scene_id(a.scene_id);
     out->set_kind(static_cast<v1::AnchorKind>(a.kind));
     out->set_parent_object_id(a.parent_object_id);
-    wire::to_proto(a.T_parent_anchor, out->mutable_t_parent_anchor());
+    wire::to_proto(a.T_parent_anchor.T.translation(), a.T_parent_anchor.q, out->mutable_t_parent_anchor());
     out->set_radius_m(a.radius_m);
     out->set_active(a.active);
     out->set_retired(a.kind == v1::GRASP && stage == v1::POST_GRASP);
@@ -143,9 +143,9 @@ struct AnchorEngine::SceneState {
     pj::Isometry3d T_world_parent = pj::Isometry3d::Identity();
     if (!a.parent_object_id.empty()) {
       const int i = index(a.parent_object_id);
-      if (i >= 0) T_world_parent = objects[static_cast<size_t>(i)].T_world_object;
+      if (i >= 0) T_world_parent = objects[static_cast<size_t>(i)].T_world_object.T;
     }
-    wire::to_proto(pj::Vector3d(T_world_parent * a.T_parent_anchor.translation()), out->mutable_p_world());
+    wire::to_proto(pj::Vector3d(T_world_parent * a.T_parent_anchor.T.translation()), out->mutable_p_world());
   }
 
   void to_proto(v1::Scene* out) const {
@@ -162,7 +162,7 @@ struct AnchorEngine::SceneState {
         so->mutable_mesh()->set_format(o.mesh_format);  // bytes are not echoed back
       }
       so->set_scale(o.scale);
-      wire::to_proto(o.T_world_object, so->mutable_t_world_object());
+      wire::to_proto(o.T_world_object.T.translation(), o.T_world_object.q, so->mutable_t_world_object());
     }
   }
 
@@ -185,7 +185,7 @@ AnchorEngine::AnchorEngine(EngineOptions options)
       } catch (const std::exception& e) {
         throw StoreError("restoring scene " + wire::quoted(stored.scene_id) + " object " + wire::quoted(o.object_id) + ": " + e.what());
       }
-      state->rays.add_object(o.object_id, mesh, o.T_world_object);
+      state->rays.add_object(o.object_id, mesh, o.T_world_object.T);
       state->objects.push_back(o);
     }
     state->rays.commit();
@@ -236,10 +236,12 @@ Status AnchorEngine::load_object(const v1::SceneObject& object, const std::strin
   }
   stored->scale = scale;
   if (object.has_t_world_object()) {
-    if (std::string err = wire::from_proto(object.t_world_object(), field + ".T_world_object", &stored->T_world_object);
+    pj::Isometry3d T_world_object;
+    if (std::string err = wire::from_proto(object.t_world_object(), field + ".T_world_object", &T_world_object);
         !err.empty()) {
       return invalid(err);
     }
+    stored->T_world_object = StoredPose(T_world_object);
   }
   try {
     switch (object.geometry_case()) {
@@ -295,7 +297,7 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
     std::string upload;
     if (Status s = load_object(req.objects(i), field, &o, &mesh, &upload); !s.ok()) return s;
     if (state->index(o.object_id) >= 0) return invalid(field + ".object_id: " + wire::quoted(o.object_id) + " is used twice");
-    state->rays.add_object(o.object_id, mesh, o.T_world_object);
+    state->rays.add_object(o.object_id, mesh, o.T_world_object.T);
     if (!upload.empty()) uploads.emplace_back(o.mesh_key, std::move(upload));
     state->objects.push_back(o);
   }
@@ -390,7 +392,7 @@ Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) 
   } catch (const StoreError& e) {
     return Status(StatusCode::INTERNAL, e.what());
   }
-  state->rays.add_object(o.object_id, mesh, o.T_world_object);
+  state->rays.add_object(o.object_id, mesh, o.T_world_object.T);
   state->rays.commit();
   state->objects.push_back(o);
   state->to_proto(out);
@@ -406,10 +408,12 @@ Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Sc
     const int i = state->index(req.object_poses(k).object_id());
     if (i < 0) return not_found(field + ".object_id: no object " + wire::quoted(req.object_poses(k).object_id()));
     StoredObject o = state->objects[static_cast<size_t>(i)];
-    if (std::string err = wire::from_proto(req.object_poses(k).t_world_object(), field + ".T_world_object", &o.T_world_object);
+    pj::Isometry3d T_world_object;
+    if (std::string err = wire::from_proto(req.object_poses(k).t_world_object(), field + ".T_world_object", &T_world_object);
         !err.empty()) {
       return invalid(err);
     }
+    o.T_world_object = StoredPose(T_world_object);
     changed.push_back(o);
   }
   try {
@@ -477,10 +481,10 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
     if (!hit.hit) return not_found(field + ": the ray hits nothing in scene " + wire::quoted(req.scene_id()));
     const pj::Isometry3d T_world_anchor = pj::frame_from_normal(hit.p_world, hit.n_world);
     if (attach_to_world) {
-      a.T_parent_anchor = T_world_anchor;
+      a.T_parent_anchor = StoredPose(T_world_anchor);
     } else {
       a.parent_object_id = state->rays.object_id(hit.object_index);
-      a.T_parent_anchor = state->rays.pose(hit.object_index).inverse() * T_world_anchor;
+      a.T_parent_anchor = StoredPose(state->rays.pose(hit.object_index).inverse() * T_world_anchor);
     }
     return Status::OK;
   };
@@ -493,10 +497,12 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
                          wire::quoted(req.scene_id()));
       }
       if (!p.has_t_parent_anchor()) return invalid("explicit_pose.T_parent_anchor: missing");
-      if (std::string err = wire::from_proto(p.t_parent_anchor(), "explicit_pose.T_parent_anchor", &a.T_parent_anchor);
+      pj::Isometry3d T_parent_anchor;
+      if (std::string err = wire::from_proto(p.t_parent_anchor(), "explicit_pose.T_parent_anchor", &T_parent_anchor);
           !err.empty()) {
         return invalid(err);
       }
+      a.T_parent_anchor = StoredPose(T_parent_anchor);
       a.parent_object_id = p.parent_object_id();
       break;
     }
@@ -548,7 +554,7 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
     if (const StoredAnchor* existing = state->find_anchor(req.anchor_id())) {
       const bool same = existing->kind == a.kind && existing->radius_m == a.radius_m && existing->author == a.author &&
                         existing->parent_object_id == a.parent_object_id &&
-                        existing->T_parent_anchor.isApprox(a.T_parent_anchor, 1e-12);
+                        existing->T_parent_anchor.T.isApprox(a.T_parent_anchor.T, 1e-12);
       if (!same) {
         return Status(StatusCode::ALREADY_EXISTS, "anchor_id: " + wire::quoted(req.anchor_id()) +
                                                       " already exists with another kind, radius, author or pose");
@@ -625,20 +631,22 @@ Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor
   // Stored poses: re-parenting keeps the anchor where it is in the world unless a pose is given.
   auto T_world_stored = [&](const std::string& object_id) {
     if (object_id.empty()) return pj::Isometry3d::Identity();
-    return state->objects[static_cast<size_t>(state->index(object_id))].T_world_object;
+    return state->objects[static_cast<size_t>(state->index(object_id))].T_world_object.T;
   };
   if (req.has_parent_object_id()) {
     if (!req.parent_object_id().empty() && state->index(req.parent_object_id()) < 0) {
       return not_found("parent_object_id: no object " + wire::quoted(req.parent_object_id()) + " in scene " + wire::quoted(scene_id));
     }
-    const pj::Isometry3d T_world_anchor = T_world_stored(a.parent_object_id) * a.T_parent_anchor;
+    const pj::Isometry3d T_world_anchor = T_world_stored(a.parent_object_id) * a.T_parent_anchor.T;
     a.parent_object_id = req.parent_object_id();
-    a.T_parent_anchor = T_world_stored(a.parent_object_id).inverse() * T_world_anchor;
+    a.T_parent_anchor = StoredPose(T_world_stored(a.parent_object_id).inverse() * T_world_anchor);
   }
   if (req.has_t_parent_anchor()) {
-    if (std::string err = wire::from_proto(req.t_parent_anchor(), "T_parent_anchor", &a.T_parent_anchor); !err.empty()) {
+    pj::Isometry3d T_parent_anchor;
+    if (std::string err = wire::from_proto(req.t_parent_anchor(), "T_parent_anchor", &T_parent_anchor); !err.empty()) {
       return invalid(err);
     }
+    a.T_parent_anchor = StoredPose(T_parent_anchor);
   }
   a.updated_unix_ms = std::max(now_unix_ms(), a.created_unix_ms);
   try {
@@ -807,7 +815,7 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   uint64_t traced_pixels = 0;
   for (const StoredAnchor& a : state->anchors) {
     if (!state->drawn(a)) continue;
-    const pj::Vector3d c_cam = T_cam_world * (state->T_world_parent(a) * a.T_parent_anchor.translation());
+    const pj::Vector3d c_cam = T_cam_world * (state->T_world_parent(a) * a.T_parent_anchor.T.translation());
     traced_pixels += static_cast<uint64_t>(pj::projected_sphere_roi(camera, c_cam, a.radius_m).area());
   }
   if (traced_pixels > options_.max_traced_pixels) {
@@ -834,7 +842,7 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
     if (!state->drawn(stored)) continue;
     if (cancelled && cancelled()) return kCancelled;
     const StoredAnchor* a = &stored;
-    const pj::MaskAnchor anchor{state->T_world_parent(*a) * a->T_parent_anchor.translation(), a->radius_m};
+    const pj::MaskAnchor anchor{state->T_world_parent(*a) * a->T_parent_anchor.T.translation(), a->radius_m};
     const pj::AnchorMask* mask = &state->mask;
     if (req.mode() == v1::FIXED) {
       // The paper's baseline: captured at the first call of an episode, then frozen.

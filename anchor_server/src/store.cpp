@@ -3,6 +3,13 @@
 #include <functional>
 
 namespace spacevla::anchor_server {
+
+StoredPose::StoredPose(const pj::Isometry3d& pose)
+    : StoredPose(pose.translation(), pj::to_wxyz(pj::Quaterniond(pose.linear()).normalized())) {}
+
+StoredPose::StoredPose(const pj::Vector3d& translation, const pj::QuatWxyz& rotation)
+    : T(pj::make_pose(translation, pj::to_eigen(rotation))), q(rotation) {}
+
 namespace {
 
 constexpr int kSchemaVersion = 1;
@@ -70,11 +77,12 @@ class Statement {
     sqlite3_bind_int64(stmt_, i, v);
     return *this;
   }
-  // Binds a pose as 7 consecutive columns tx ty tz qw qx qy qz starting at i.
-  Statement& pose(int i, const pj::Isometry3d& T) {
-    const pj::QuatWxyz q = pj::to_wxyz(pj::Quaterniond(T.linear()).normalized());
-    real(i, T.translation().x()).real(i + 1, T.translation().y()).real(i + 2, T.translation().z());
-    return real(i + 3, q.qw).real(i + 4, q.qx).real(i + 5, q.qy).real(i + 6, q.qz);
+  // Binds a pose as 7 consecutive columns tx ty tz qw qx qy qz starting at i: the acknowledged
+  // quaternion itself (SQLite REALs are IEEE doubles: the same bits come back).
+  Statement& pose(int i, const StoredPose& pose) {
+    const pj::Vector3d t = pose.T.translation();
+    real(i, t.x()).real(i + 1, t.y()).real(i + 2, t.z());
+    return real(i + 3, pose.q.qw).real(i + 4, pose.q.qx).real(i + 5, pose.q.qy).real(i + 6, pose.q.qz);
   }
   bool step() {
     const int rc = sqlite3_step(stmt_);
@@ -97,9 +105,9 @@ class Statement {
   }
   double col_real(int i) const { return sqlite3_column_double(stmt_, i); }
   int64_t col_int(int i) const { return sqlite3_column_int64(stmt_, i); }
-  pj::Isometry3d col_pose(int i) const {
+  StoredPose col_pose(int i) const {
     const pj::QuatWxyz q{col_real(i + 3), col_real(i + 4), col_real(i + 5), col_real(i + 6)};
-    return pj::make_pose(pj::Vector3d(col_real(i), col_real(i + 1), col_real(i + 2)), pj::to_eigen(q));
+    return StoredPose(pj::Vector3d(col_real(i), col_real(i + 1), col_real(i + 2)), q);
   }
 
  private:

@@ -1,6 +1,6 @@
 <!--
   UR3 (CB3) arm with a two-finger parallel gripper, for MuJoCo 2.2.2. Written by hand from the
-  published UR3 numbers in DESIGN.md section 8 (standard DH, link masses, joint torques and speeds);
+  published UR3 numbers in docs/DESIGN.md section 8 (standard DH, link masses, joint torques and speeds);
   nothing here is copied from another MJCF.
 
   Include this file from a scene (<include file="../robots/ur3_robot.xml"/> at the top level of the

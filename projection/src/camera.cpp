@@ -16,10 +16,15 @@ Vector2d Camera::pixel_from_normalized(const Vector2d& xy) const {
 }
 
 Vector2d Camera::normalized_from_pixel(const Vector2d& uv) const {
+  // Distortion is a perturbation of the identity: start at the undistorted point.
+  return normalized_from_pixel(uv, Vector2d((uv.x() - intrinsics.cx) / intrinsics.fx, (uv.y() - intrinsics.cy) / intrinsics.fy));
+}
+
+Vector2d Camera::normalized_from_pixel(const Vector2d& uv, const Vector2d& start) const {
   const Vector2d target((uv.x() - intrinsics.cx) / intrinsics.fx, (uv.y() - intrinsics.cy) / intrinsics.fy);
   if (distortion.is_zero()) return target;
   const Distortion& d = distortion;
-  Vector2d xy = target;  // distortion is a perturbation of the identity: start there
+  Vector2d xy = start;
   for (int iter = 0; iter < 20; ++iter) {
     const double x = xy.x(), y = xy.y();
     const double r2 = x * x + y * y;
@@ -32,7 +37,8 @@ Vector2d Camera::normalized_from_pixel(const Vector2d& uv) const {
     J(0, 1) = 2.0 * x * y * dradial + 2.0 * d.p1 * x + 2.0 * d.p2 * y;
     J(1, 0) = 2.0 * x * y * dradial + 2.0 * d.p1 * x + 2.0 * d.p2 * y;
     J(1, 1) = radial + 2.0 * y * y * dradial + 6.0 * d.p1 * y + 2.0 * d.p2 * x;
-    const Vector2d step = J.partialPivLu().solve(f);
+    const double det = J(0, 0) * J(1, 1) - J(0, 1) * J(1, 0);  // 2x2: Cramer's rule
+    const Vector2d step(( J(1, 1) * f.x() - J(0, 1) * f.y()) / det, (-J(1, 0) * f.x() + J(0, 0) * f.y()) / det);
     if (!step.allFinite()) break;
     xy -= step;
     if (step.squaredNorm() < 1e-28) break;
@@ -95,13 +101,18 @@ const std::vector<Eigen::Vector3f>* RayTable::directions_for(const Camera& camer
   intrinsics_ = K;
   distortion_ = d;
   directions_.resize(static_cast<size_t>(K.width) * K.height);
+  Vector2d row_start = camera.normalized_from_pixel(Vector2d(0, 0));
   for (int v = 0; v < K.height; ++v) {
     if (cancelled && cancelled()) {
       release();
       return nullptr;
     }
+    // Each pixel's undistortion starts from its left neighbour's (the row's first from the one above).
+    row_start = camera.normalized_from_pixel(Vector2d(0, v), row_start);
+    Vector2d xy = row_start;
     for (int u = 0; u < K.width; ++u) {
-      directions_[static_cast<size_t>(v) * K.width + u] = camera.ray_cam(Vector2d(u, v)).cast<float>();
+      xy = camera.normalized_from_pixel(Vector2d(u, v), xy);
+      directions_[static_cast<size_t>(v) * K.width + u] = Vector3d(xy.x(), xy.y(), 1.0).normalized().cast<float>();
     }
   }
   return &directions_;

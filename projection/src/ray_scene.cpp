@@ -2,13 +2,46 @@
 
 #include <cstring>
 #include <limits>
+#include <cstdio>
 #include <stdexcept>
 
 namespace spacevla::projection {
 
+namespace {
+const char* error_name(RTCError code) {
+  switch (code) {
+    case RTC_ERROR_NONE: return "no error";
+    case RTC_ERROR_INVALID_ARGUMENT: return "invalid argument";
+    case RTC_ERROR_INVALID_OPERATION: return "invalid operation";
+    case RTC_ERROR_OUT_OF_MEMORY: return "out of memory";
+    case RTC_ERROR_UNSUPPORTED_CPU: return "unsupported CPU";
+    case RTC_ERROR_CANCELLED: return "cancelled";
+    default: return "unknown error";
+  }
+}
+}  // namespace
+
+void RayScene::on_device_error(void* self, RTCError code, const char* message) {
+  // Called from inside Embree: record (and report) the error, never throw through C frames.
+  auto* scene = static_cast<RayScene*>(self);
+  std::string text = std::string(error_name(code)) + (message != nullptr ? std::string(": ") + message : "");
+  std::fprintf(stderr, "Embree error: %s\n", text.c_str());
+  if (scene->device_error_.empty()) scene->device_error_ = std::move(text);
+}
+
+void RayScene::check_device(const char* what) {
+  if (device_error_.empty()) return;
+  const std::string message = std::move(device_error_);
+  device_error_.clear();
+  throw std::runtime_error(std::string("Embree, ") + what + ": " + message);
+}
+
 RayScene::RayScene() {
   device_ = rtcNewDevice(nullptr);
-  if (device_ == nullptr) throw std::runtime_error("Embree: rtcNewDevice failed");
+  if (device_ == nullptr) {
+    throw std::runtime_error(std::string("Embree: rtcNewDevice failed: ") + error_name(rtcGetDeviceError(nullptr)));
+  }
+  rtcSetDeviceErrorFunction(device_, &RayScene::on_device_error, this);
   top_ = rtcNewScene(device_);
   // Poses change every control step: a fast-to-build top level beats a slightly faster one.
   rtcSetSceneBuildQuality(top_, RTC_BUILD_QUALITY_LOW);
@@ -42,6 +75,10 @@ RTCScene RayScene::mesh_scene(const std::shared_ptr<const TriMesh>& mesh) {
   rtcAttachGeometry(scene, geom);
   rtcReleaseGeometry(geom);
   rtcCommitScene(scene);
+  if (!device_error_.empty()) {
+    rtcReleaseScene(scene);
+    check_device("building a mesh's ray scene");
+  }
   mesh_scenes_.emplace(mesh.get(), scene);
   return scene;
 }
@@ -82,6 +119,7 @@ void RayScene::commit() {
     o.dirty = false;
   }
   rtcCommitScene(top_);
+  check_device("committing the scene");
   top_dirty_ = false;
 }
 

@@ -1,6 +1,6 @@
 # spacevla_sim_render: headless MuJoCo rendering (EGL surfaceless or OSMesa, chosen at run time).
 # Neither libEGL nor libOSMesa is linked: both are dlopen'ed, so a process that renders with OSMesa
-# never maps libEGL (MuJoCo's GL loader would take eglGetProcAddress otherwise; DESIGN.md §8).
+# never maps libEGL (MuJoCo's GL loader would take eglGetProcAddress otherwise; docs/DESIGN.md §8).
 # Only the EGL headers are needed at build time (libegl-dev).
 find_path(SPACEVLA_EGL_INCLUDE_DIR EGL/egl.h REQUIRED)
 add_library(spacevla_sim_render STATIC

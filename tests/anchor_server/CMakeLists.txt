@@ -33,4 +33,4 @@ target_compile_definitions(anchor_server_tests PRIVATE
   SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}"
   ANCHOR_SERVER_BIN="$<TARGET_FILE:anchor_server>")
 add_dependencies(anchor_server_tests anchor_server)
-gtest_discover_tests(anchor_server_tests TEST_PREFIX "anchor_server." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60)
+gtest_discover_tests(anchor_server_tests TEST_PREFIX "anchor_server." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS integration)

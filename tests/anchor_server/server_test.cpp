@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 
 #include <atomic>
+#include <random>
 #include <thread>
 
 #include "health.grpc.pb.h"
@@ -119,6 +120,64 @@ std::vector<std::string> list_ids(Harness& h, const std::string& scene) {
   std::vector<std::string> ids;
   for (const auto& a : resp.anchors()) ids.push_back(a.anchor_id());
   return ids;
+}
+
+// What a client was told is what it reads after a restart, bit for bit: the quaternion is stored as
+// acknowledged, not re-derived from a rotation matrix (an outside tester saw 7.8e-16 differences).
+TEST(PersistenceTest, AcknowledgedPosesComeBackBitForBit) {
+  TempDir dir;
+  const std::string db = dir.file("anchors.db");
+  std::vector<v1::Anchor> acked;
+  v1::Scene scene_acked;
+  {
+    Harness h(db);
+    ASSERT_TRUE(h.create_standard_scene("s"));
+    std::mt19937_64 rng(11);
+    std::normal_distribution<double> n(0.0, 1.0);
+    for (int i = 0; i < 100; ++i) {
+      v1::CreateAnchorRequest req;
+      req.set_scene_id("s");
+      req.set_kind(v1::PLACE);
+      req.mutable_explicit_pose()->set_parent_object_id(i % 2 ? "mug" : "");
+      v1::Pose* pose = req.mutable_explicit_pose()->mutable_t_parent_anchor();
+      *pose = pose_at(0.01 * n(rng), 0.01 * n(rng), 0.01 * n(rng));
+      const pj::Quaterniond q = pj::Quaterniond(n(rng), n(rng), n(rng), n(rng)).normalized();
+      pose->mutable_rotation()->set_qw(q.w());
+      pose->mutable_rotation()->set_qx(q.x());
+      pose->mutable_rotation()->set_qy(q.y());
+      pose->mutable_rotation()->set_qz(q.z());
+      v1::Anchor a;
+      ASSERT_TRUE(h.CreateAnchor(req, &a).ok());
+      acked.push_back(a);
+    }
+    v1::SetObjectPosesRequest move;
+    move.set_scene_id("s");
+    v1::ObjectState* mug = move.add_object_poses();
+    *mug = object_state("mug", {0.12, 0.01, 0.0});
+    const pj::Quaterniond q(Eigen::AngleAxisd(0.3, pj::Vector3d(0.2, 0.3, 1).normalized()));
+    mug->mutable_t_world_object()->mutable_rotation()->set_qw(q.w());
+    mug->mutable_t_world_object()->mutable_rotation()->set_qx(q.x());
+    mug->mutable_t_world_object()->mutable_rotation()->set_qy(q.y());
+    mug->mutable_t_world_object()->mutable_rotation()->set_qz(q.z());
+    ASSERT_TRUE(h.SetObjectPoses(move, &scene_acked).ok());
+  }
+  Harness h(db);
+  for (const v1::Anchor& a : acked) {
+    v1::GetAnchorRequest get;
+    get.set_anchor_id(a.anchor_id());
+    v1::Anchor back;
+    ASSERT_TRUE(h.GetAnchor(get, &back).ok());
+    EXPECT_EQ(back.t_parent_anchor().SerializeAsString(), a.t_parent_anchor().SerializeAsString()) << a.anchor_id();
+  }
+  v1::GetSceneRequest get;
+  get.set_scene_id("s");
+  v1::Scene scene;
+  ASSERT_TRUE(h.GetScene(get, &scene).ok());
+  for (int i = 0; i < scene.objects_size(); ++i) {
+    EXPECT_EQ(scene.objects(i).t_world_object().SerializeAsString(),
+              scene_acked.objects(i).t_world_object().SerializeAsString())
+        << scene.objects(i).object_id();
+  }
 }
 
 TEST(PersistenceTest, ReopenKeepsCreationOrder) {

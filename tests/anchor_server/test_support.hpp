@@ -1,6 +1,6 @@
 // Shared helpers of the anchor server integration tests: a temp directory, an in-process engine +
 // gRPC server on loopback with a real SQLite file, a client stub with a deadline on every call, and
-// the standard test scene (DESIGN.md §4 frames).
+// the standard test scene (docs/DESIGN.md §4 frames).
 //
 // Standard scene (world frame, z up, metres):
 //   table  at identity: its frame's origin is the centre of the top surface, so the top is z = 0

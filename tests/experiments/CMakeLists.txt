@@ -2,14 +2,14 @@ add_executable(experiments_tests demo_test.cpp)
 target_link_libraries(experiments_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json
   opencv_imgcodecs opencv_videoio)
 target_compile_definitions(experiments_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(experiments_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(experiments_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)
 
 # collect: real expert episodes into the paper's dataset layout (anchor server on loopback).
 add_executable(collect_tests collect_test.cpp)
 target_link_libraries(collect_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json
   opencv_imgcodecs opencv_videoio)
 target_compile_definitions(collect_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(collect_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+gtest_discover_tests(collect_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS slow)
 
 # The command line as a user types it.
 add_test(NAME spacevla_cli_help COMMAND spacevla --help)
@@ -23,3 +23,6 @@ add_test(NAME spacevla_anchors_cli_dead_server
   COMMAND spacevla anchors --server 127.0.0.1:1 list --scene nope)
 set_tests_properties(spacevla_anchors_cli_dead_server PROPERTIES
   PASS_REGULAR_EXPRESSION "ListAnchors failed: (UNAVAILABLE|DEADLINE_EXCEEDED)")
+set_tests_properties(spacevla_cli_help spacevla_cli_demo_help spacevla_cli_rejects_bad_mode
+  PROPERTIES LABELS unit)
+set_tests_properties(spacevla_cli_demo_small spacevla_anchors_cli_dead_server PROPERTIES LABELS integration)

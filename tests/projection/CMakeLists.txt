@@ -12,4 +12,4 @@ target_link_libraries(projection_tests PRIVATE
   spacevla_projection GTest::gtest_main opencv_calib3d opencv_imgcodecs opencv_imgproc assimp::assimp
   nlohmann_json::nlohmann_json)
 target_compile_definitions(projection_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(projection_tests)
+gtest_discover_tests(projection_tests PROPERTIES LABELS unit)

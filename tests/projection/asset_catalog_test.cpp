@@ -14,7 +14,7 @@ TEST(AssetCatalog, EveryObjectOffersTwoGraspsOnItsSurface) {
   const pj::AssetCatalog catalog(SPACEVLA_ASSETS_DIR);
   for (const char* name : {"mug", "pot", "thermos", "saucepan"}) {
     const pj::ObjectAsset& object = catalog.object(name);
-    ASSERT_GE(object.grasps.size(), 2u) << name;  // DESIGN.md §6: at least two distinct grasps
+    ASSERT_GE(object.grasps.size(), 2u) << name;  // docs/DESIGN.md §6: at least two distinct grasps
     pj::RayScene scene;
     scene.add_object(name, std::make_shared<const pj::TriMesh>(pj::load_mesh_file(object.mesh_path, 1.0)),
                      pj::Isometry3d::Identity());

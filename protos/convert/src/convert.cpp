@@ -13,8 +13,11 @@ void to_proto(const pj::Vector3d& v, v1::Vec3* out) {
 }
 
 void to_proto(const pj::Isometry3d& T, v1::Pose* out) {
-  to_proto(pj::Vector3d(T.translation()), out->mutable_translation());
-  const pj::QuatWxyz q = pj::to_wxyz(pj::Quaterniond(T.linear()).normalized());
+  to_proto(pj::Vector3d(T.translation()), pj::to_wxyz(pj::Quaterniond(T.linear()).normalized()), out);
+}
+
+void to_proto(const pj::Vector3d& translation, const pj::QuatWxyz& q, v1::Pose* out) {
+  to_proto(translation, out->mutable_translation());
   v1::Quat* r = out->mutable_rotation();
   r->set_qw(q.qw);
   r->set_qx(q.qx);

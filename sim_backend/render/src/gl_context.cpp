@@ -255,7 +255,7 @@ class OsmesaContext final : public GlContext {
 std::string try_osmesa_locked(int width, int height, std::unique_ptr<GlContext>* out) {
   if (libegl_is_loaded()) {
     return "libEGL is already loaded in this process, and MuJoCo's GL loader then takes eglGetProcAddress "
-           "instead of OSMesa's (DESIGN.md §8); use OSMesa in a process that never loads libEGL";
+           "instead of OSMesa's (docs/DESIGN.md §8); use OSMesa in a process that never loads libEGL";
   }
   if (std::string why = load_osmesa_locked(); !why.empty()) return why;
   OSMesaContextHandle context = g_osmesa.CreateContextExt(kOsmesaRgba, 24, 8, 0, nullptr);

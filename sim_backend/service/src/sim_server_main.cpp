@@ -23,12 +23,12 @@ int main(int argc, char** argv) {
   const spacevla::wire::StopSignals stop_signals;  // before any thread starts
   try {
     Simulator sim(options);
-    SimServiceImpl service(sim);
+    SimServiceImpl service(sim, SimServiceImpl::kDefaultMaxMessageBytes);
     grpc::ServerBuilder builder;
     int port = 0;
     builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
     builder.RegisterService(&service);
-    builder.SetMaxSendMessageSize(64 << 20);
+    builder.SetMaxSendMessageSize(static_cast<int>(SimServiceImpl::kDefaultMaxMessageBytes));
     builder.AddChannelArgument("grpc.http2.max_frame_size", 1 << 20);
     std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
     if (!server || port == 0) throw std::runtime_error("cannot listen on '" + listen + "'");

@@ -89,14 +89,41 @@ Status SimServiceImpl::Reset(grpc::ServerContext*, const v1::ResetRequest* req, 
   if (!v1::CameraMotion_IsValid(req->camera_motion())) {
     return Status(StatusCode::INVALID_ARGUMENT, "camera_motion: " + std::to_string(req->camera_motion()) + " is not a CameraMotion");
   }
+  if (req->object().size() > 64 || req->grasp_affordance().size() > 64) {
+    return Status(StatusCode::INVALID_ARGUMENT, std::string(req->object().size() > 64 ? "object" : "grasp_affordance") +
+                                                    ": longer than 64 characters");
+  }
   EpisodeConfig config;
   config.seed = req->seed();
   config.object = req->object();
   config.affordance = req->grasp_affordance();
   config.camera_motion = motion_from_proto(req->camera_motion());
-  config.camera_path_file = req->camera_path_file();
-  config.width = req->image_width() == 0 ? 224 : static_cast<int>(std::min<uint32_t>(req->image_width(), 1u << 20));
-  config.height = req->image_height() == 0 ? 224 : static_cast<int>(std::min<uint32_t>(req->image_height(), 1u << 20));
+  if (req->camera_path_size() > static_cast<int>(kMaxCameraPathPoints)) {
+    return Status(StatusCode::INVALID_ARGUMENT, "camera_path: " + std::to_string(req->camera_path_size()) +
+                                                    " points is over the limit of " + std::to_string(kMaxCameraPathPoints));
+  }
+  for (const v1::CameraPathPoint& p : req->camera_path()) {
+    config.camera_path.push_back({wire::from_proto(p.eye_world()), wire::from_proto(p.target_world())});
+  }
+  // The image size is checked on the wire's values (a uint32 is reported as sent), and against what
+  // one observation may weigh, before the episode is touched.
+  const uint64_t width = req->image_width() == 0 ? 224 : req->image_width();
+  const uint64_t height = req->image_height() == 0 ? 224 : req->image_height();
+  if (width < 16 || width > 4096 || height < 16 || height > 4096) {
+    return Status(StatusCode::INVALID_ARGUMENT, "image_width x image_height: " + std::to_string(width) + "x" +
+                                                    std::to_string(height) + " is outside [16, 4096]");
+  }
+  const uint64_t bytes_per_pixel = 3 + (req->want_depth() ? 4 : 0) + (req->want_segmentation() ? 1 : 0);
+  const uint64_t observation_bytes = width * height * bytes_per_pixel + 64 * 1024;  // + state, camera, framing
+  if (observation_bytes > max_message_bytes_) {
+    return Status(StatusCode::INVALID_ARGUMENT,
+                  "image_width x image_height: " + std::to_string(width) + "x" + std::to_string(height) + " with" +
+                      (req->want_depth() ? "" : "out") + " depth and with" + (req->want_segmentation() ? "" : "out") +
+                      " segmentation makes observations of about " + std::to_string(observation_bytes >> 20) +
+                      " MiB, over this server's message limit of " + std::to_string(max_message_bytes_ >> 20) + " MiB");
+  }
+  config.width = static_cast<int>(width);
+  config.height = static_cast<int>(height);
   config.want_depth = req->want_depth();
   config.want_segmentation = req->want_segmentation();
   std::lock_guard<std::mutex> lock(mutex_);

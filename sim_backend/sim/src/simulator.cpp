@@ -28,26 +28,21 @@ constexpr double kJitterDecay = 0.8;
 constexpr double kJitterStep_m = 0.002;
 constexpr double kJitterStep_rad = 0.003;
 
-std::vector<std::array<double, 6>> read_camera_path(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::invalid_argument("camera_path_file: cannot open '" + path + "'");
-  std::vector<std::array<double, 6>> poses;
-  std::string line;
-  for (int number = 1; std::getline(in, line); ++number) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos || line[line.find_first_not_of(" \t")] == '#') continue;
-    std::istringstream fields(line);
-    std::array<double, 6> p{};
-    for (double& v : p) fields >> v;
-    bool finite = true;
-    for (double v : p) finite = finite && std::isfinite(v);
-    if (fields.fail() || !finite) {
-      throw std::invalid_argument("camera_path_file '" + path + "' line " + std::to_string(number) +
-                                  ": expected 6 finite numbers 'eye_x eye_y eye_z target_x target_y target_z'");
-    }
-    poses.push_back(p);
+// Empty when the path is usable for a scripted camera; otherwise what is wrong with which point.
+std::string check_camera_path(const std::vector<CameraPathPoint>& path) {
+  if (path.empty()) return "camera_path: scripted camera motion needs at least one point";
+  if (path.size() > kMaxCameraPathPoints) {
+    return "camera_path: " + std::to_string(path.size()) + " points is over the limit of " +
+           std::to_string(kMaxCameraPathPoints);
   }
-  if (poses.empty()) throw std::invalid_argument("camera_path_file '" + path + "': no camera poses");
-  return poses;
+  for (size_t i = 0; i < path.size(); ++i) {
+    const std::string field = "camera_path[" + std::to_string(i) + "]";
+    if (!path[i].eye_world.allFinite() || !path[i].target_world.allFinite()) return field + ": not finite";
+    if ((path[i].target_world - path[i].eye_world).norm() < 1e-3) {
+      return field + ": eye_world and target_world are less than 1 mm apart (no viewing direction)";
+    }
+  }
+  return {};
 }
 
 }  // namespace
@@ -150,8 +145,11 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
   // What the episode is about: object, affordance, poses — all from the seed unless given.
   EpisodeInfo episode = plan_episode(config, options_);
   const TabletopSpec& spec = episode.spec;
-  std::vector<std::array<double, 6>> camera_path;
-  if (config.camera_motion == CameraMotion::kScripted) camera_path = read_camera_path(config.camera_path_file);
+  if (config.camera_motion == CameraMotion::kScripted) {
+    if (std::string err = check_camera_path(config.camera_path); !err.empty()) throw std::invalid_argument(err);
+  } else if (!config.camera_path.empty()) {
+    throw std::invalid_argument("camera_path: given, but the camera motion is not scripted");
+  }
 
   // Build the new episode aside; the members change only once everything has worked.
   MjModelPtr model = load_tabletop(spec);
@@ -177,7 +175,7 @@ const SimObservation& Simulator::reset(const EpisodeConfig& config) {
 
   config_ = config;
   episode_ = std::move(episode);
-  camera_path_ = std::move(camera_path);
+  camera_path_ = config.camera_path;
   controller_ = std::move(controller);
   renderer_ = std::move(renderer);
   indices_ = indices;
@@ -215,8 +213,8 @@ projection::Isometry3d Simulator::camera_pose(int step_index) {
       return pj::look_at(eye, kLookAt);
     }
     case CameraMotion::kScripted: {
-      const auto& p = camera_path_[std::min(static_cast<size_t>(step_index), camera_path_.size() - 1)];
-      return pj::look_at(Eigen::Vector3d(p[0], p[1], p[2]), Eigen::Vector3d(p[3], p[4], p[5]));
+      const CameraPathPoint& p = camera_path_[std::min(static_cast<size_t>(step_index), camera_path_.size() - 1)];
+      return pj::look_at(p.eye_world, p.target_world);
     }
     default:
       return pj::Isometry3d::Identity();  // static and jitter start from the model's front camera

@@ -116,11 +116,11 @@ TEST(CartesianController, RollStepsRotateAboutWorldX) {
   EXPECT_LT(drift, 0.005);
 }
 
-// (4): out-of-range components are clamped and reported.
+// (4): components past the per-step limits (within the accepted envelope) are clamped and reported.
 TEST(CartesianController, ClampsOversizedActionsAndSaysSo) {
   HomeRig rig;
   const Eigen::Vector3d before = rig.tcp().translation();
-  const sb::StepResult r = rig.ctrl->step(sb::Action{1.0, 0, 0, 0, 0, 0, 1});
+  const sb::StepResult r = rig.ctrl->step(sb::Action{0.4, 0, 0, 0, 0, 0, 1});
   EXPECT_TRUE(r.clamped);
   EXPECT_TRUE(r.clamped_component[0]);
   for (int i = 1; i < 7; ++i) EXPECT_FALSE(r.clamped_component[i]) << i;
@@ -128,24 +128,20 @@ TEST(CartesianController, ClampsOversizedActionsAndSaysSo) {
   const double moved_now = (rig.tcp().translation() - before).norm();
   rig.ctrl->step(sb::Action{0, 0, 0, 0, 0, 0, 1});  // settle: no further travel
   const double moved_settled = (rig.tcp().translation() - before).norm();
-  std::printf("dx = 1.0 clamped to %.3f: moved %.5f m at step end, %.5f m settled\n", r.applied[0], moved_now,
+  std::printf("dx = 0.4 clamped to %.3f: moved %.5f m at step end, %.5f m settled\n", r.applied[0], moved_now,
               moved_settled);
   EXPECT_LE(moved_now, 0.055);
   EXPECT_LE(moved_settled, 0.055);
   EXPECT_GE(moved_settled, 0.045);
 
-  const sb::StepResult r2 = rig.ctrl->step(sb::Action{0, -0.2, 0, 0, -3.0, 0, 1.5});
+  const sb::StepResult r2 = rig.ctrl->step(sb::Action{0, -0.2, 0, 0, -3.0, 0, 1.0});
   EXPECT_TRUE(r2.clamped);
   EXPECT_TRUE(r2.clamped_component[1]);
   EXPECT_TRUE(r2.clamped_component[4]);
-  EXPECT_TRUE(r2.clamped_component[6]);
+  EXPECT_FALSE(r2.clamped_component[6]);
   EXPECT_DOUBLE_EQ(r2.applied[1], -0.05);
   EXPECT_DOUBLE_EQ(r2.applied[4], -0.25);
   EXPECT_DOUBLE_EQ(r2.applied[6], 1.0);
-
-  const sb::StepResult r3 = rig.ctrl->step(sb::Action{0, 0, 0, 0, 0, 0, -0.5});
-  EXPECT_TRUE(r3.clamped);
-  EXPECT_DOUBLE_EQ(r3.applied[6], 0.0);
   const sb::StepResult r4 = rig.ctrl->step(sb::Action{0.05, -0.05, 0, 0.25, 0, -0.25, 0});
   EXPECT_FALSE(r4.clamped);  // the limits themselves are allowed
 }
@@ -173,6 +169,12 @@ TEST(CartesianController, RejectsBadActionsWithoutTouchingTheEpisode) {
       {{inf, 0, 0, 0, 0, 0, 1}, "action[0] = inf is not finite"},
       {{0, 0, 0, 0, 0, -inf, 1}, "action[5] = -inf is not finite"},
       {{0, 0, 0, 0, 0, 0, nan}, "action[6] = nan is not finite"},
+      // Outside the accepted envelope: rejected, not clamped away.
+      {{0, 0, 0, 0, 0, 0, 1.5}, "action[6] (gripper) = 1.5 is outside [0, 1]"},
+      {{0, 0, 0, 0, 0, 0, -0.5}, "action[6] (gripper) = -0.5 is outside [0, 1]"},
+      {{1e30, 0, 0, 0, 0, 0, 1}, "action[0] (dx) = 1e+30 is outside [-0.5, 0.5] m"},
+      {{0, 0, -0.6, 0, 0, 0, 1}, "action[2] (dz) = -0.6 is outside [-0.5, 0.5] m"},
+      {{0, 0, 0, 0, 3.2, 0, 1}, "action[4] (dpitch) = 3.2 is outside [-3.14159, 3.14159] rad"},
       {{0, 0, 0.01, 0, 0, 0}, "action[6] is missing"},
       {{0, 0, 0.01, 0, 0, 0, 1, 0.5}, "action[7] = 0.5 is extra"},
       {{}, "action[0] is missing"},

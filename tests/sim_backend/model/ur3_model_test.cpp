@@ -37,7 +37,7 @@ TEST(Ur3Model, Loads) {
   EXPECT_NEAR(m->opt.impratio, 10.0, 1e-12);
   EXPECT_EQ(m->opt.noslip_iterations, 5);
   EXPECT_LE(m->opt.timestep, 0.002);
-  // Masses from DESIGN.md section 8.
+  // Masses from docs/DESIGN.md section 8.
   const char* links[] = {"shoulder_link", "upper_arm_link", "forearm_link",
                          "wrist_1_link",  "wrist_2_link",   "wrist_3_link"};
   const double masses[] = {2.0, 3.42, 1.26, 0.8, 0.8, 0.35};

@@ -466,7 +466,7 @@ TEST(RendererBackendSelection, AutoFallsBackToOsmesaAndExplicitEglNamesWhatFaile
   EXPECT_NE(refused.output.find("Tried egl (surfaceless Mesa platform): "), std::string::npos) << refused.output;
 }
 
-// OSMesa cannot share a process with libEGL (DESIGN.md §8). In a process that already loaded libEGL
+// OSMesa cannot share a process with libEGL (docs/DESIGN.md §8). In a process that already loaded libEGL
 // (the other tests here), the check re-runs itself in a fresh child process with only this test.
 TEST(RendererOsmesa, ExplicitOsmesaWorksOrSkipsWithReason) {
   if (const char* env = std::getenv("SPACEVLA_GL"); env && *env && std::string(env) != "osmesa") {

@@ -3,4 +3,4 @@
 add_executable(sim_scene_tests tabletop_test.cpp)
 target_link_libraries(sim_scene_tests PRIVATE spacevla_sim_scene GTest::gtest_main)
 target_compile_definitions(sim_scene_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(sim_scene_tests)
+gtest_discover_tests(sim_scene_tests PROPERTIES LABELS unit)

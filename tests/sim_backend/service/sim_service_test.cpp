@@ -120,9 +120,70 @@ TEST_F(SimServiceTest, BadResetsNameTheField) {
   s = reset(req, &obs);
   EXPECT_NE(s.error_message().find("camera_motion"), std::string::npos) << s.error_message();
   req.set_camera_motion(v1::SCRIPTED);
-  req.set_camera_path_file("/nonexistent/path.txt");
   s = reset(req, &obs);
-  EXPECT_NE(s.error_message().find("camera_path_file"), std::string::npos) << s.error_message();
+  EXPECT_NE(s.error_message().find("camera_path: scripted camera motion needs at least one point"), std::string::npos)
+      << s.error_message();
+  v1::CameraPathPoint* p = req.add_camera_path();
+  p->mutable_eye_world()->set_x(1.0);
+  p->mutable_target_world()->set_x(1.0);
+  s = reset(req, &obs);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("camera_path[0]: eye_world and target_world"), std::string::npos) << s.error_message();
+  // A path the server can use: the camera sits where the client said.
+  p->mutable_eye_world()->set_z(0.6);
+  s = reset(req, &obs);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_NEAR(obs.camera().t_world_cam().translation().z(), 0.6, 1e-9);
+}
+
+TEST_F(SimServiceTest, ObservationsTheServerCannotSendAreRefusedAtReset) {
+  v1::ResetRequest ok;
+  ok.set_seed(1);
+  v1::Observation before;
+  ASSERT_TRUE(reset(ok, &before).ok());
+  v1::ResetRequest req;
+  req.set_seed(2);
+  req.set_image_width(4096);
+  req.set_image_height(4096);
+  req.set_want_depth(true);
+  req.set_want_segmentation(true);
+  v1::Observation obs;
+  grpc::Status s = reset(req, &obs);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("over this server's message limit of 64 MiB"), std::string::npos) << s.error_message();
+  req.set_image_height(4294967295u);
+  s = reset(req, &obs);
+  EXPECT_NE(s.error_message().find("4096x4294967295 is outside [16, 4096]"), std::string::npos) << s.error_message();
+  // The episode that was running is untouched.
+  grpc::ClientContext ctx;
+  ASSERT_TRUE(stub_->GetObservation(&ctx, {}, &obs).ok());
+  EXPECT_EQ(obs.episode().seed(), 1u);
+}
+
+TEST_F(SimServiceTest, NonPhysicalActionsAreRejectedNamingTheComponent) {
+  v1::ResetRequest req;
+  req.set_seed(3);
+  v1::Observation obs;
+  ASSERT_TRUE(reset(req, &obs).ok());
+  struct Case {
+    std::vector<float> action;
+    std::string needle;
+  };
+  for (const Case& c : {Case{{0, 0, 0, 0, 0, 0, 2.0f}, "action[6] (gripper) = 2 is outside [0, 1]"},
+                        Case{{0, 0, 0, 0, 0, 0, -1.0f}, "action[6] (gripper) = -1 is outside [0, 1]"},
+                        Case{{1e30f, 0, 0, 0, 0, 0, 1}, "action[0] (dx) = 1e+30 is outside [-0.5, 0.5] m"},
+                        Case{{0, 0, 0, 0, 0, -4.0f, 1}, "action[5] (dyaw) = -4 is outside [-3.14159, 3.14159] rad"}}) {
+    SCOPED_TRACE(c.needle);
+    v1::Observation after;
+    const grpc::Status s = step(c.action, &after);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(s.error_message().find(c.needle), std::string::npos) << s.error_message();
+  }
+  // Nothing advanced; an action within the envelope but past the per-step limits is clamped.
+  v1::Observation after;
+  ASSERT_TRUE(step({0.3f, 0, 0, 0, 0, 0, 1}, &after).ok());
+  EXPECT_EQ(after.step_index(), 1u);
+  EXPECT_LT(after.robot().t_world_tcp().translation().x() - obs.robot().t_world_tcp().translation().x(), 0.06);
 }
 
 }  // namespace

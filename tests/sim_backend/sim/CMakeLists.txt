@@ -1,14 +1,14 @@
 add_executable(sim_simulator_tests simulator_test.cpp)
 target_link_libraries(sim_simulator_tests PRIVATE spacevla_sim GTest::gtest_main)
 target_compile_definitions(sim_simulator_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(sim_simulator_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(sim_simulator_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)
 
 add_executable(sim_task_input_tests task_input_test.cpp)
 target_link_libraries(sim_task_input_tests PRIVATE spacevla_sim GTest::gtest_main)
 target_compile_definitions(sim_task_input_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(sim_task_input_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(sim_task_input_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)
 
 add_executable(sim_resting_tests resting_test.cpp)
 target_link_libraries(sim_resting_tests PRIVATE spacevla_sim GTest::gtest_main)
 target_compile_definitions(sim_resting_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(sim_resting_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(sim_resting_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)

@@ -145,19 +145,27 @@ TEST(Simulator, BadEpisodeConfigsFailClearlyAndKeepThePreviousEpisode) {
   expect_error(bad, "image size");
   bad = config;
   bad.camera_motion = CameraMotion::kScripted;
-  bad.camera_path_file = ::testing::TempDir() + "spacevla_camera_path_" + std::to_string(getpid()) + ".txt";
-  std::ofstream(bad.camera_path_file) << "# eye target\n1.0 0 0.5 0.3 0 0.05\n1.0 0.1 0.5 0.3 zero 0.05\n";
-  expect_error(bad, "line 3");
+  expect_error(bad, "camera_path: scripted camera motion needs at least one point");
+  bad.camera_path = {{Eigen::Vector3d(1.0, 0, 0.5), Eigen::Vector3d(0.3, 0, 0.05)},
+                     {Eigen::Vector3d(1.0, 0.1, 0.5), Eigen::Vector3d(1.0, 0.1, 0.5)}};
+  expect_error(bad, "camera_path[1]: eye_world and target_world are less than 1 mm apart");
+  bad.camera_path[1].target_world.x() = std::nan("");
+  expect_error(bad, "camera_path[1]: not finite");
+  bad.camera_path.assign(kMaxCameraPathPoints + 1, bad.camera_path[0]);
+  expect_error(bad, "over the limit of 100000");
+  bad.camera_motion = CameraMotion::kOrbit;
+  bad.camera_path.resize(1);
+  expect_error(bad, "camera motion is not scripted");
   EXPECT_THROW(parse_camera_motion("dolly"), std::invalid_argument);
 }
 
-TEST(Simulator, ScriptedCameraFollowsItsFile) {
+TEST(Simulator, ScriptedCameraFollowsItsPath) {
   Simulator sim(test_options());
   EpisodeConfig config;
   config.seed = 2;
   config.camera_motion = CameraMotion::kScripted;
-  config.camera_path_file = ::testing::TempDir() + "spacevla_camera_path_ok_" + std::to_string(getpid()) + ".txt";
-  std::ofstream(config.camera_path_file) << "1.0 0.0 0.5 0.3 0 0.05\n0.9 0.3 0.5 0.3 0 0.05\n";
+  config.camera_path = {{Eigen::Vector3d(1.0, 0.0, 0.5), Eigen::Vector3d(0.3, 0, 0.05)},
+                        {Eigen::Vector3d(0.9, 0.3, 0.5), Eigen::Vector3d(0.3, 0, 0.05)}};
   sim.reset(config);
   EXPECT_NEAR((sim.observation().camera.T_world_cam.translation() - Eigen::Vector3d(1.0, 0.0, 0.5)).norm(), 0, 1e-9);
   sim.step({0, 0, 0, 0, 0, 0, 1});

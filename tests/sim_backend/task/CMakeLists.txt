@@ -1,3 +1,3 @@
 add_executable(sim_task_tests task_monitor_test.cpp)
 target_link_libraries(sim_task_tests PRIVATE spacevla_sim_task GTest::gtest_main)
-gtest_discover_tests(sim_task_tests)
+gtest_discover_tests(sim_task_tests PROPERTIES LABELS unit)

@@ -23,6 +23,17 @@ class StoreError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// A pose as acknowledged to clients. The quaternion is kept as it was sent back and stored, and T is
+// rebuilt from it, so a client reads the same numbers before and after a restart (re-deriving the
+// quaternion from a rotation matrix changes its last bits).
+struct StoredPose {
+  pj::Isometry3d T = pj::Isometry3d::Identity();
+  pj::QuatWxyz q;
+  StoredPose() = default;
+  explicit StoredPose(const pj::Isometry3d& pose);  // q: pose's normalised rotation; T rebuilt from it
+  StoredPose(const pj::Vector3d& translation, const pj::QuatWxyz& rotation);
+};
+
 struct StoredObject {
   std::string scene_id;
   std::string object_id;
@@ -30,7 +41,7 @@ struct StoredObject {
   std::string mesh_key;     // key into the meshes table when uploaded
   std::string mesh_format;  // file extension of the uploaded mesh
   double scale = 1.0;
-  pj::Isometry3d T_world_object = pj::Isometry3d::Identity();
+  StoredPose T_world_object;
 };
 
 struct StoredScene {
@@ -45,7 +56,7 @@ struct StoredAnchor {
   std::string scene_id;
   int kind = 0;             // spacevla.v1.AnchorKind value
   std::string parent_object_id;
-  pj::Isometry3d T_parent_anchor = pj::Isometry3d::Identity();
+  StoredPose T_parent_anchor;
   double radius_m = 0.02;
   bool active = true;
   std::string author;

@@ -1,4 +1,4 @@
-// Per-step anchor masks (DESIGN.md §5), computed from the current camera and object poses.
+// Per-step anchor masks (docs/DESIGN.md §5), computed from the current camera and object poses.
 //
 //   DECAL  pixel p is on iff the first surface hit along the camera ray through p lies within
 //          radius_m of the anchor point. Wraps curved surfaces, occlusion-aware by construction. Only

@@ -38,6 +38,9 @@ struct Camera {
   // Inverse of pixel_from_normalized by Gauss-Newton; converges to ~1e-12 inside the image for any
   // physically plausible distortion.
   Vector2d normalized_from_pixel(const Vector2d& uv) const;
+  // The same, with Newton's iteration started at `start` (a neighbouring pixel's answer converges in
+  // one or two steps instead of five or six: ray tables start each pixel from the one before it).
+  Vector2d normalized_from_pixel(const Vector2d& uv, const Vector2d& start) const;
 
   // Point in the camera frame -> pixel. False (uv untouched) when the point is not in front (z <= 0).
   bool project_cam(const Vector3d& p_cam, Vector2d* uv) const;

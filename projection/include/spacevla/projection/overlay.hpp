@@ -1,6 +1,6 @@
 // Alpha compositing of anchor masks onto RGB8 frames, and the compact mask encodings.
 //
-// Frames are cv::Mat3b holding R, G, B in channel order 0, 1, 2 (DESIGN.md §4), NOT OpenCV's usual
+// Frames are cv::Mat3b holding R, G, B in channel order 0, 1, 2 (docs/DESIGN.md §4), NOT OpenCV's usual
 // BGR: convert only at file boundaries (image_io.hpp).
 #pragma once
 
@@ -14,7 +14,7 @@
 namespace spacevla::projection {
 
 struct OverlayStyle {
-  cv::Vec3b grasp_rgb{0, 255, 0};  // DESIGN.md §4 colours
+  cv::Vec3b grasp_rgb{0, 255, 0};  // docs/DESIGN.md §4 colours
   cv::Vec3b place_rgb{0, 0, 255};
   double alpha = 0.5;              // weight of the anchor colour, (0, 1]
 };

@@ -66,8 +66,13 @@ class RayScene {
     bool dirty = true;
   };
   RTCScene mesh_scene(const std::shared_ptr<const TriMesh>& mesh);
+  // Throws std::runtime_error with the message Embree's error callback recorded, if an Embree call
+  // since the last check failed (the callback itself must not throw through Embree's frames).
+  void check_device(const char* what);
+  static void on_device_error(void* self, RTCError code, const char* message);
 
   RTCDevice device_ = nullptr;
+  std::string device_error_;  // set by on_device_error
   RTCScene top_ = nullptr;
   std::vector<Object> objects_;
   std::unordered_map<const TriMesh*, RTCScene> mesh_scenes_;

@@ -18,6 +18,8 @@ namespace pj = spacevla::projection;
 pj::Vector3d from_proto(const v1::Vec3& v);
 void to_proto(const pj::Vector3d& v, v1::Vec3* out);
 void to_proto(const pj::Isometry3d& T, v1::Pose* out);
+// A pose whose quaternion is already decided (sent as is, not re-derived from a matrix).
+void to_proto(const pj::Vector3d& translation, const pj::QuatWxyz& rotation, v1::Pose* out);
 void to_proto(const pj::Camera& camera, v1::CameraModel* out);
 
 // Finite, non-zero-length (when require_nonzero) vector.

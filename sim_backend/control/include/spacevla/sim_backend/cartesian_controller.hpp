@@ -1,7 +1,7 @@
 // Cartesian controller for the UR3 + parallel gripper (assets/robots/ur3_robot.xml): executes ONE
 // 7-DoF incremental action per control step (10 Hz) over the model's physics steps.
 //
-// Action (DESIGN.md section 4): 7 values [dx dy dz droll dpitch dyaw gripper].
+// Action (docs/DESIGN.md section 4): 7 values [dx dy dz droll dpitch dyaw gripper].
 //   * dx dy dz: TCP translation in metres, in the WORLD frame.
 //   * droll dpitch dyaw: rotation deltas in radians about the WORLD x, y and z axes, pivoting about
 //     the TCP point (the rotation never moves the TCP position).
@@ -18,10 +18,12 @@
 // Limits (per component, applied before composition, reported in StepResult):
 //   |dx|, |dy|, |dz|              <= max_translation_m (default 0.05 m per step, i.e. 0.5 m/s)
 //   |droll|, |dpitch|, |dyaw|     <= max_rotation_rad  (default 0.25 rad per step, i.e. 2.5 rad/s)
-//   gripper                        clamped to [0, 1]
-// A non-finite component, or an action with other than 7 components, is rejected with
-// std::invalid_argument naming the index and value ("action[3] = nan is not finite"); nothing is
-// changed then (mjData and the controller's own state are untouched; the episode goes on).
+// Accepted envelope (validate): |dx|, |dy|, |dz| <= 0.5 m, |droll|, |dpitch|, |dyaw| <= pi rad,
+// gripper in [0, 1]. A component outside it, a non-finite one, or an action with other than 7
+// components is rejected with std::invalid_argument naming the index, component and value
+// ("action[6] (gripper) = 2 is outside [0, 1] ..."); nothing is changed then (mjData and the
+// controller's own state are untouched; the episode goes on). Inside it, the per-step limits above
+// clamp.
 //
 // Per control step:
 //   1. validate, clamp, compose the new target (above);
@@ -61,6 +63,10 @@ namespace spacevla::sim_backend {
 
 inline constexpr std::size_t kActionSize = 7;  // [dx dy dz droll dpitch dyaw gripper]
 using Action = std::array<double, kActionSize>;
+
+// The accepted envelope of one action (see above); actions beyond it are rejected, not clamped.
+inline constexpr double kMaxAcceptedTranslation_m = 0.5;
+inline constexpr double kMaxAcceptedRotation_rad = 3.14159265358979323846;
 
 struct CartesianControllerConfig {
   double control_period_s = 0.1;     // 10 Hz: one action per 0.1 s of simulated time

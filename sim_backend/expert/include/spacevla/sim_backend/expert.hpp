@@ -4,7 +4,7 @@
 // translation (m), extrinsic world roll-pitch-yaw deltas (rad) about the tcp, gripper 0 closed /
 // 1 open. It is the demonstrator for data collection and the reference for event-level action errors.
 //
-// Frames (DESIGN.md section 4): metres, radians, world z up. The grasp target is the grasp site's
+// Frames (docs/DESIGN.md section 4): metres, radians, world z up. The grasp target is the grasp site's
 // pose in the OBJECT frame (T_object_grasp: origin = the grasp point on the surface, z = the
 // approach vector, pointing away from the object towards where the gripper comes from). The place
 // target is a world point on the table where the OBJECT CENTRE (site "object_center") should end.

@@ -1,7 +1,7 @@
 // The UR3 + parallel-gripper MuJoCo model (assets/robots/ur3.xml, ur3_robot.xml) and the UR3 DH
 // forward kinematics it is checked against.
 //
-// Frames (DESIGN.md section 4): metres, radians, z up, robot base at the world origin. A pose named
+// Frames (docs/DESIGN.md section 4): metres, radians, z up, robot base at the world origin. A pose named
 // T_a_b maps points in frame b to frame a.
 //
 // DH <-> MuJoCo convention. Standard DH, T_{i-1,i} = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i), with the
@@ -26,7 +26,7 @@ namespace spacevla::sim_backend {
 
 using JointVector = std::array<double, 6>;
 
-// --- UR3 (CB3) standard DH parameters (DESIGN.md section 8) ---------------------------------------
+// --- UR3 (CB3) standard DH parameters (docs/DESIGN.md section 8) ---------------------------------------
 inline constexpr double kPi = 3.14159265358979323846;
 inline constexpr JointVector kUr3DhD = {0.1519, 0.0, 0.0, 0.11235, 0.08535, 0.0819};
 inline constexpr JointVector kUr3DhA = {0.0, -0.24365, -0.21325, 0.0, 0.0, 0.0};

@@ -1,6 +1,6 @@
 // Headless MuJoCo 2.2 rendering on CPU (Mesa llvmpipe) or any GPU that EGL exposes.
 //
-// Conventions (DESIGN.md §4):
+// Conventions (docs/DESIGN.md §4):
 //  - Images are row-major with the TOP-LEFT pixel first. MuJoCo's mjr_readPixels is bottom-up; the
 //    rows are flipped in exactly one function (flip_rows in renderer.cpp).
 //  - Frame::rgb is cv::Mat3b holding R, G, B in channel order 0, 1, 2 (NOT OpenCV's BGR).
@@ -22,7 +22,7 @@
 //  - auto:   EGL, then OSMesa when EGL cannot make a context.
 //  Both libraries are dlopen'ed at run time; neither is linked. The process settles on ONE backend with
 //  the first Renderer: MuJoCo's GL loader takes eglGetProcAddress whenever libEGL is loaded, so an
-//  OSMesa context is unusable in a process that has loaded libEGL (DESIGN.md §8). Asking for OSMesa
+//  OSMesa context is unusable in a process that has loaded libEGL (docs/DESIGN.md §8). Asking for OSMesa
 //  after that throws with a message that says so (run it in a fresh process).
 //  The environment variable SPACEVLA_GL (auto | egl | osmesa) overrides RendererOptions::gl_backend.
 //

@@ -2,7 +2,7 @@
 // (assets/meshes/table.obj), ONE kitchen object (mug | pot | thermos | saucepan) on a free joint,
 // a floor, lights and a fixed camera "front". Built as MJCF text and compiled by MuJoCo 2.2.2.
 //
-// World layout (DESIGN.md section 4: metres, radians, z up, robot base at the world origin):
+// World layout (docs/DESIGN.md section 4: metres, radians, z up, robot base at the world origin):
 //   * Table frame (origin = centre of the table's TOP surface) at world (0.40, 0, 0), no rotation:
 //     the table top is the plane z = kTableTopZ = 0, spanning x in [-0.20, 1.00], y in [-0.40, 0.40].
 //     The UR3 stands ON the table (its base housing sits on the top), 0.20 m from the back edge
@@ -36,15 +36,16 @@
 //   group 3, default contype/conaffinity 1 so they touch the table and the robot); site
 //   "object_center" on the body axis at half the bounding-box height; one site per grasp affordance,
 //   "grasp_<affordance>" (e.g. "grasp_handle"), at the objects.json point with its z axis along the
-//   approach vector. Body "table" (static) with collision boxes "table_top", "table_leg_<i>" and
-//   visual geom "table_visual"; geom "floor"; camera "front".
+//   approach vector. Body "table" (static) with the collision plane "table_top" (bounded by
+//   the rules, not by the plane), collision boxes "table_leg_<i>" and visual geom "table_visual";
+//   geom "floor"; camera "front".
 //
 // Collision decomposition (MuJoCo collides convex shapes only; the meshes are visual only):
 //   * open vessels (mug, pot, saucepan): the wall is a ring of 16 boxes (wall thickness radially,
 //     outer faces tangent to the outer radius so the ring is the circumscribed 16-gon, z from 0 to
 //     the rim height), the floor 8 diametral boxes (a 16-gon with the inner radius) from 1 mm above
-//     the bottom to the floor thickness (the wall ring carries the object on the table: box-box
-//     contacts, several points each, so the object stands still).
+//     the bottom to the floor thickness. Every box starts a little above the bottom: the object stands
+//     on 8 small sphere feet on a ring at its footprint's edge.
 //   * loop handles (mug, pot): chains of capsules along the handle's centre line (legs + arc),
 //     radius = the tube radius. Saucepan handle: one capsule along the straight tube.
 //   * thermos: body and cap each 8 diametral boxes (16-gons of their radii).
@@ -53,8 +54,9 @@
 //   (MuJoCo uses the larger of the pair's coefficients). The torsional 0.03 m stands in for the
 //   contact patch of a real soft pad: with the robot's 0.01 the saucepan, held 3/4 along its
 //   handle, swings out of the grasp; with 0.03 all eight affordances hold a 10 cm lift
-//   (tabletop_test.cpp, FrictionGrasp). Object-table contact at rest: 4 points per wall/foot box
-//   (64 contacts for a vessel, 32 for the thermos).
+//   (tabletop_test.cpp, FrictionGrasp). Object-table contact at rest: one exact plane-sphere contact
+//   per foot, 8 in all (MuJoCo 2.2's box-box collider launched boxes resting face to face on a box
+//   table top; see docs/DESIGN.md §8).
 //
 // Loading: the MJCF text is handed to mj_loadXML through a MuJoCo VFS (mj_makeEmptyFileVFS, which
 // exists in 2.2.2) under the virtual file name <assets>/scenes/tabletop_<object>.xml. MuJoCo 2.2.2

@@ -18,13 +18,18 @@ void to_proto(const Simulator& sim, v1::Observation* out);
 
 class SimServiceImpl final : public v1::SimService::Service {
  public:
-  explicit SimServiceImpl(Simulator& sim) : sim_(sim) {}
+  // `max_message_bytes`: the server's send limit; Reset refuses an image size whose observations
+  // could not be sent under it.
+  explicit SimServiceImpl(Simulator& sim, size_t max_message_bytes = kDefaultMaxMessageBytes)
+      : sim_(sim), max_message_bytes_(max_message_bytes) {}
+  static constexpr size_t kDefaultMaxMessageBytes = 64u << 20;
   grpc::Status Reset(grpc::ServerContext*, const v1::ResetRequest*, v1::Observation*) override;
   grpc::Status Step(grpc::ServerContext*, const v1::StepRequest*, v1::Observation*) override;
   grpc::Status GetObservation(grpc::ServerContext*, const v1::GetObservationRequest*, v1::Observation*) override;
 
  private:
   Simulator& sim_;
+  const size_t max_message_bytes_;
   std::mutex mutex_;
 };
 

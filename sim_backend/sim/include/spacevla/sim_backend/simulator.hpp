@@ -14,8 +14,8 @@
 //   static   the scene's fixed "front" camera;
 //   orbit    circles the reach region's centre, one revolution per orbit_period_s;
 //   jitter   the front camera shaken by seeded hand-held noise (a few mm, a fraction of a degree);
-//   scripted a path file: one "eye_x eye_y eye_z target_x target_y target_z" line per control step
-//            (metres, world frame), the last line held.
+//   scripted EpisodeConfig::camera_path: one eye + target point per control step (metres, world
+//            frame), the last one held.
 #pragma once
 
 #include <array>
@@ -58,12 +58,21 @@ struct SimOptions {
   TaskRules rules;
 };
 
+struct CameraPathPoint {
+  Eigen::Vector3d eye_world = Eigen::Vector3d::Zero();
+  Eigen::Vector3d target_world = Eigen::Vector3d::UnitX();
+};
+inline constexpr size_t kMaxCameraPathPoints = 100000;
+
 struct EpisodeConfig {
   uint64_t seed = 0;
   std::string object;            // empty: chosen by the seed
   std::string affordance;        // empty: chosen by the seed
   CameraMotion camera_motion = CameraMotion::kStatic;
-  std::string camera_path_file;  // kScripted only
+  // kScripted only: step i uses point min(i, size - 1). Sent inline (the simulator opens no file
+  // a remote client names); reset() checks it (1 to kMaxCameraPathPoints finite points, eye and
+  // target at least 1 mm apart).
+  std::vector<CameraPathPoint> camera_path;
   int width = 224;
   int height = 224;
   bool want_depth = false;
@@ -143,7 +152,7 @@ class Simulator {
   StepResult last_step_;
   std::mt19937_64 camera_rng_;
   Eigen::Matrix<double, 6, 1> jitter_offset_ = Eigen::Matrix<double, 6, 1>::Zero();  // x y z, roll pitch yaw
-  std::vector<std::array<double, 6>> camera_path_;  // scripted: eye + target per step
+  std::vector<CameraPathPoint> camera_path_;  // scripted: per step
   double rest_z_m_ = 0;
 };
 

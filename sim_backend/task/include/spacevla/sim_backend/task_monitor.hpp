@@ -1,4 +1,4 @@
-// Task events and the paper's success rules (DESIGN.md §7), as plain logic over one observation per
+// Task events and the paper's success rules (docs/DESIGN.md §7), as plain logic over one observation per
 // control step. The simulator fills TaskStepInput from MuJoCo (pad contacts, object pose); this module
 // never touches mjData, so the rules are tested on their own.
 //
