@@ -157,12 +157,12 @@
   </equality>
 
   <actuator>
-    <position name="shoulder_pan"  class="ur3" joint="shoulder_pan_joint"  kp="2000" forcerange="-56 56"/>
-    <position name="shoulder_lift" class="ur3" joint="shoulder_lift_joint" kp="6000" forcerange="-56 56"/>
-    <position name="elbow"         class="ur3" joint="elbow_joint"         kp="3000" forcerange="-28 28"/>
-    <position name="wrist_1"       class="ur3" joint="wrist_1_joint"       kp="1000" forcerange="-12 12"/>
-    <position name="wrist_2"       class="ur3" joint="wrist_2_joint"       kp="1000" forcerange="-12 12"/>
-    <position name="wrist_3"       class="ur3" joint="wrist_3_joint"       kp="500"  forcerange="-12 12"/>
+    <general name="shoulder_pan"  class="ur3" joint="shoulder_pan_joint"  gainprm="2000"  biastype="affine" biasprm="0 -2000 -33" forcerange="-56 56"/>
+    <general name="shoulder_lift" class="ur3" joint="shoulder_lift_joint" gainprm="6000"  biastype="affine" biasprm="0 -6000 -78" forcerange="-56 56"/>
+    <general name="elbow"         class="ur3" joint="elbow_joint"         gainprm="3000"  biastype="affine" biasprm="0 -3000 -30" forcerange="-28 28"/>
+    <general name="wrist_1"       class="ur3" joint="wrist_1_joint"       gainprm="1000"  biastype="affine" biasprm="0 -1000 -7" forcerange="-12 12"/>
+    <general name="wrist_2"       class="ur3" joint="wrist_2_joint"       gainprm="1000"  biastype="affine" biasprm="0 -1000 -7" forcerange="-12 12"/>
+    <general name="wrist_3"       class="ur3" joint="wrist_3_joint"       gainprm="500"   biastype="affine" biasprm="0 -500 -4" forcerange="-12 12"/>
     <!-- ctrl in [0 closed, 1 open]: tendon force = 340*ctrl - 4000*width = 4000*(0.085*ctrl - width) -->
     <general name="gripper" tendon="gripper_width" ctrllimited="true" ctrlrange="0 1"
              forcelimited="true" forcerange="-40 40"

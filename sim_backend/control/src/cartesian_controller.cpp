@@ -29,6 +29,18 @@ Eigen::Vector3d rotation_error(const Eigen::Matrix3d& R_target, const Eigen::Mat
 
 }  // namespace
 
+Eigen::Isometry3d compose_action(const Eigen::Isometry3d& T_world_tcp, const Action& a) {
+  const Eigen::Matrix3d R_delta = (Eigen::AngleAxisd(a[5], Eigen::Vector3d::UnitZ()) *
+                                   Eigen::AngleAxisd(a[4], Eigen::Vector3d::UnitY()) *
+                                   Eigen::AngleAxisd(a[3], Eigen::Vector3d::UnitX()))
+                                      .toRotationMatrix();
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  // Re-orthonormalised so repeated products do not drift.
+  T.linear() = Eigen::Quaterniond(R_delta * T_world_tcp.linear()).normalized().toRotationMatrix();
+  T.translation() = T_world_tcp.translation() + Eigen::Vector3d(a[0], a[1], a[2]);
+  return T;
+}
+
 void CartesianController::validate(const double* action, std::size_t n) {
   if (action == nullptr && n > 0) throw std::invalid_argument("action is a null pointer");
   if (n != kActionSize) {
@@ -75,6 +87,8 @@ CartesianController::CartesianController(const mjModel* m, mjData* d, CartesianC
       q_hi_[i] = 1e10;
     }
     kp_[i] = m_->actuator_gainprm[a * mjNGAIN];
+    // What resists a joint's velocity: its passive damping and the servo's derivative gain.
+    damping_[i] = m_->dof_damping[idx_.arm_dof[i]] - m_->actuator_biasprm[a * mjNBIAS + 2];
     if (!(kp_[i] > 0))
       throw std::invalid_argument(std::string("CartesianController: actuator '") + kArmActuatorNames[i] +
                                   "' is not a position servo with kp > 0");
@@ -96,19 +110,19 @@ CartesianController::CartesianController(const mjModel* m, mjData* d, CartesianC
 
 CartesianController::~CartesianController() { mj_deleteData(scratch_); }
 
-void CartesianController::load_scratch(const JointVector& q) {
+void CartesianController::load_scratch(const JointVector& q) const {
   std::copy(d_->qpos, d_->qpos + m_->nq, scratch_->qpos);
   for (int i = 0; i < 6; ++i) scratch_->qpos[idx_.arm_qpos[i]] = q[i];
   mj_kinematics(m_, scratch_);
   mj_comPos(m_, scratch_);
 }
 
-Eigen::Isometry3d CartesianController::fk_tcp(const JointVector& q) {
+Eigen::Isometry3d CartesianController::fk_tcp(const JointVector& q) const {
   load_scratch(q);
   return site_pose(scratch_, idx_.tcp_site);
 }
 
-JointVector CartesianController::servo_targets(const JointVector& q) {
+JointVector CartesianController::servo_targets(const JointVector& q) const {
   JointVector c = q;
   if (config_.gravity_feedforward) {
     load_scratch(q);  // scratch qvel stays zero: mj_rne gives the gravity torques only
@@ -126,10 +140,12 @@ void CartesianController::reset() {
   ctrl_prev_ = servo_targets(q_cmd_);
 }
 
-StepResult CartesianController::step(const double* action, std::size_t n) {
+CartesianController::Plan CartesianController::plan(const double* action, std::size_t n) const {
   validate(action, n);  // throws before anything changes
 
-  StepResult r;
+  Plan plan;
+  StepResult& r = plan.result;
+  JointVector& q = plan.q;
   // 1. clamp and compose the commanded target.
   for (std::size_t i = 0; i < kActionSize; ++i) {
     double lo, hi;
@@ -147,18 +163,12 @@ StepResult CartesianController::step(const double* action, std::size_t n) {
     r.clamped_component[i] = r.applied[i] != action[i];
     r.clamped = r.clamped || r.clamped_component[i];
   }
-  const Eigen::Vector3d p_target =
-      T_world_tcpTarget_.translation() + Eigen::Vector3d(r.applied[0], r.applied[1], r.applied[2]);
-  const Eigen::Matrix3d R_delta = (Eigen::AngleAxisd(r.applied[5], Eigen::Vector3d::UnitZ()) *
-                                   Eigen::AngleAxisd(r.applied[4], Eigen::Vector3d::UnitY()) *
-                                   Eigen::AngleAxisd(r.applied[3], Eigen::Vector3d::UnitX()))
-                                      .toRotationMatrix();
-  Eigen::Matrix3d R_target = R_delta * T_world_tcpTarget_.linear();
-  // Re-orthonormalise so repeated products do not drift.
-  R_target = Eigen::Quaterniond(R_target).normalized().toRotationMatrix();
+  const Eigen::Isometry3d T_target = compose_action(T_world_tcpTarget_, r.applied);
+  const Eigen::Vector3d p_target = T_target.translation();
+  const Eigen::Matrix3d R_target = T_target.linear();
 
   // 2. damped least squares IK from the previous command.
-  JointVector q = q_cmd_;
+  q = q_cmd_;
   const double lambda2 = config_.ik_damping * config_.ik_damping;
   Vector6d e;
   Eigen::Matrix<double, 6, 6> J;
@@ -200,28 +210,42 @@ StepResult CartesianController::step(const double* action, std::size_t n) {
   r.ik_position_error_m = e.head<3>().norm();
   r.ik_rotation_error_rad = e.tail<3>().norm();
 
-  // 4. commit the target, re-anchored to what is commanded when it was not reached.
+  // 4. the target to commit, re-anchored to what is commanded when it was not reached.
   if (r.ik_position_error_m > config_.reanchor_tolerance_m ||
       r.ik_rotation_error_rad > config_.reanchor_tolerance_rad) {
     r.target_reanchored = true;
-    T_world_tcpTarget_ = fk_tcp(q);
+    plan.T_world_tcpTarget = fk_tcp(q);
   } else {
-    T_world_tcpTarget_.linear() = R_target;
-    T_world_tcpTarget_.translation() = p_target;
+    plan.T_world_tcpTarget = T_target;
   }
+  return plan;
+}
 
-  // 5. smooth servo targets over the substeps.
+StepResult CartesianController::preview(const double* action, std::size_t n) const { return plan(action, n).result; }
+
+StepResult CartesianController::step(const double* action, std::size_t n) {
+  const Plan plan = this->plan(action, n);  // throws before anything changes
+  const JointVector& q = plan.q;
+  T_world_tcpTarget_ = plan.T_world_tcpTarget;
+
+  // 5. smooth servo targets over the substeps, plus the damping feed-forward of this step's joint
+  // velocity (constant over the step).
   const JointVector ctrl_new = servo_targets(q);
-  d_->ctrl[idx_.gripper_actuator] = r.applied[6];
+  JointVector ctrl_velocity{};
+  if (config_.velocity_feedforward)
+    for (int i = 0; i < 6; ++i)
+      ctrl_velocity[i] = damping_[i] * (q[i] - q_cmd_[i]) / config_.control_period_s / kp_[i];
+  d_->ctrl[idx_.gripper_actuator] = plan.result.applied[6];
   for (int s = 1; s <= substeps_; ++s) {
     const double a = static_cast<double>(s) / substeps_;
     for (int i = 0; i < 6; ++i)
-      d_->ctrl[idx_.arm_actuator[i]] = ctrl_prev_[i] + a * (ctrl_new[i] - ctrl_prev_[i]);
+      d_->ctrl[idx_.arm_actuator[i]] =
+          std::clamp(ctrl_prev_[i] + a * (ctrl_new[i] - ctrl_prev_[i]) + ctrl_velocity[i], ctrl_lo_[i], ctrl_hi_[i]);
     mj_step(m_, d_);
   }
   ctrl_prev_ = ctrl_new;
   q_cmd_ = q;
-  return r;
+  return plan.result;
 }
 
 }  // namespace spacevla::sim_backend

@@ -187,19 +187,34 @@ Matrix3d ScriptedExpert::grasp_rotation(const Isometry3d& T_world_grasp) const {
   return R;
 }
 
+bool ScriptedExpert::executable(const Action& a) const {
+  if (!controller_) return true;
+  const StepResult r = controller_->preview(a);
+  return !r.clamped && !r.speed_limited && !r.target_reanchored && r.ik_position_error_m <= cfg_.ik_converged_m &&
+         r.ik_rotation_error_rad <= cfg_.ik_converged_rad;
+}
+
 bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal, double step_m, Action& a) {
-  Vector3d dp = p_goal - T_world_tcpCmd_.translation();
-  const double n = dp.norm();
+  Vector3d dp_goal = p_goal - T_world_tcpCmd_.translation();
+  const double n = dp_goal.norm();
   const double step = std::min(step_m, cfg_.max_step_m);
-  if (n > step) dp *= step / n;
   Eigen::AngleAxisd err(R_goal * T_world_tcpCmd_.linear().transpose());
   double angle = err.angle();
   if (angle > kPi) angle -= 2 * kPi;
-  const double step_angle = std::clamp(angle, -cfg_.max_rot_rad, cfg_.max_rot_rad);
-  const Vector3d rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
-  for (int i = 0; i < 3; ++i) {
-    a[i] = dp[i];
-    a[3 + i] = rpy[i];
+  // The step towards the goal, shrunk (halved, up to max_shrinks times) until the controller executes
+  // it exactly within this control step: the recorded action is then the motion that follows.
+  Vector3d dp, rpy;
+  double step_angle = 0;
+  double scale = 1;
+  for (int shrink = 0;; ++shrink, scale *= 0.5) {
+    dp = n > scale * step ? Vector3d(dp_goal * (scale * step / n)) : dp_goal;
+    step_angle = std::clamp(angle, -scale * cfg_.max_rot_rad, scale * cfg_.max_rot_rad);
+    rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+    for (int i = 0; i < 3; ++i) {
+      a[i] = dp[i];
+      a[3 + i] = rpy[i];
+    }
+    if (shrink >= cfg_.max_shrinks || executable(a)) break;
   }
   T_world_tcpCmd_.translation() += dp;
   T_world_tcpCmd_.linear() = rot_of_rpy(rpy) * T_world_tcpCmd_.linear();
@@ -228,6 +243,7 @@ void ScriptedExpert::plan_side_tilt(const mjData* d) {
     ScriptedExpert sim(*this);
     sim.rehearsal_ = true;
     sim.cfg_.side_tilt_rad = deg * kPi / 180;
+    sim.controller_ = controller_ ? &ctrl : nullptr;  // rehearse as the episode will run
     sim.reset();
     const double rest_z = object_pose(d).translation().z();
     int bad = 0;

@@ -10,6 +10,7 @@ ExpertRolloutResult rollout_expert(Simulator& sim, const EpisodeConfig& config, 
   const EpisodeInfo& episode = sim.episode();
   const ExpertGrasp grasp = expert_grasp_for(sim.model(), sim.indices(), episode.affordance);
   ScriptedExpert expert(sim.model(), sim.indices(), grasp, episode.anchors.p_world_place, expert_config);
+  expert.set_controller(&sim.controller());  // actions the controller executes exactly: label == motion
   const Eigen::Isometry3d T_world_object0 = obs->T_world_object;
   ExpertRolloutResult result;
   for (;;) {
@@ -30,10 +31,13 @@ ExpertRolloutResult rollout_expert(Simulator& sim, const EpisodeConfig& config, 
     step.expert_phase = expert.phase_name();
     if (on_step) on_step(step);
     if (last) break;
+    const Eigen::Isometry3d T_world_tcpBefore = obs->T_world_tcp;
     obs = &sim.step(step.action);
+    result.label_motion.add(T_world_tcpBefore, step.action, obs->T_world_tcp);
     ++result.steps;
     result.clamped_steps += sim.last_step().clamped;
     result.reanchored_steps += sim.last_step().target_reanchored;
+    result.speed_limited_steps += sim.last_step().speed_limited;
   }
   result.events = obs->events;
   result.last_phase = expert.phase_name();

@@ -26,12 +26,12 @@ struct HomeRig {
   sb::Ur3Model ur3{kUr3Path};
   std::unique_ptr<sb::CartesianController> ctrl;
 
-  HomeRig() {
+  explicit HomeRig(sb::CartesianControllerConfig config = {}) {
     ur3.set_arm_qpos(sb::kUr3HomeQ);
     ur3.set_arm_ctrl(sb::kUr3HomeQ);
     ur3.set_gripper_ctrl(1.0);
     ur3.forward();
-    ctrl = std::make_unique<sb::CartesianController>(ur3);
+    ctrl = std::make_unique<sb::CartesianController>(ur3, config);
     for (int i = 0; i < 5; ++i) ctrl->step(sb::Action{0, 0, 0, 0, 0, 0, 1});
   }
   Eigen::Isometry3d tcp() const { return ur3.tcp_pose(); }
@@ -299,7 +299,9 @@ void log_ctrl(const mjModel*, mjData* d) {
 
 // The servo targets ramp linearly over the 50 substeps (no jump that would shake a grasp loose).
 TEST(CartesianController, ServoTargetsRampLinearlyOverTheSubsteps) {
-  HomeRig rig;
+  sb::CartesianControllerConfig config;
+  config.velocity_feedforward = false;  // its constant offset is checked below
+  HomeRig rig(config);
   for (int i = 0; i < 6; ++i) g_log_actuators[i] = rig.ur3.indices().arm_actuator[i];
   std::vector<std::array<mjtNum, 6>> log;
   std::array<mjtNum, 6> before{};
@@ -324,4 +326,37 @@ TEST(CartesianController, ServoTargetsRampLinearlyOverTheSubsteps) {
               total, max_increment_dev);
   EXPECT_GT(total, 0.05);
   EXPECT_LT(max_increment_dev, 1e-12);
+}
+
+// The step's motion is the step's action: with the damping feed-forward (and the servos' derivative
+// gain, ur3_robot.xml) the measured tcp ends every control step on the commanded target, also when the
+// speed changes from step to step (start, stop, reversal, a turn), so a recorded action is the motion
+// that followed it. Without the feed-forward the arm trails by damping * velocity / kp.
+TEST(CartesianController, TcpEndsEveryStepOnTheCommandedTarget) {
+  std::vector<sb::Action> actions;
+  for (int k = 0; k < 6; ++k) actions.push_back({0.02, 0, 0, 0, 0, 0, 1});       // start
+  for (int k = 0; k < 4; ++k) actions.push_back({0, 0.03, -0.01, 0, 0, 0.1, 1});  // a turn, faster
+  for (int k = 0; k < 3; ++k) actions.push_back({-0.02, 0, 0.01, 0, 0.05, 0, 1}); // reversal
+  for (int k = 0; k < 4; ++k) actions.push_back({0, 0, 0, 0, 0, 0, 1});          // stop
+  auto worst = [&](bool feedforward) {
+    sb::CartesianControllerConfig config;
+    config.velocity_feedforward = feedforward;
+    HomeRig rig(config);
+    double worst_m = 0, worst_rad = 0;
+    for (const sb::Action& a : actions) {
+      const Eigen::Isometry3d before = rig.tcp();
+      const sb::StepResult r = rig.ctrl->step(a);
+      EXPECT_FALSE(r.target_reanchored || r.speed_limited || r.clamped);
+      const Eigen::Isometry3d expected = sb::compose_action(before, a), after = rig.tcp();
+      worst_m = std::max(worst_m, (expected.translation() - after.translation()).norm());
+      worst_rad = std::max(worst_rad, rotation_angle(expected.linear(), after.linear()));
+    }
+    std::printf("velocity feed-forward %s: worst step error %.3f mm, %.5f rad\n", feedforward ? "on" : "off",
+                1e3 * worst_m, worst_rad);
+    return std::make_pair(worst_m, worst_rad);
+  };
+  const auto with = worst(true), without = worst(false);
+  EXPECT_LT(with.first, 1e-3);
+  EXPECT_LT(with.second, 5e-3);
+  EXPECT_GT(without.first, 2 * with.first);  // the feed-forward is what makes the difference
 }

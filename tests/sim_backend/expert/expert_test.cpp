@@ -96,6 +96,31 @@ Outcome run_episode(uint64_t seed, bool keep_actions = false) {
   return out;
 }
 
+// p in [0, 1] of a copy, nearest rank (enough for a test's figures).
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(std::ceil(p * (v.size() - 1))))];
+}
+
+// Every step's label-vs-motion errors over several episodes, and the worst episode drift.
+struct LabelMotionFigures {
+  std::vector<double> translation_m, rotation_rad;
+  double max_drift_m = 0;
+  void add(const sb::LabelMotionTracker& t) {
+    translation_m.insert(translation_m.end(), t.translation_errors_m().begin(), t.translation_errors_m().end());
+    rotation_rad.insert(rotation_rad.end(), t.rotation_errors_rad().begin(), t.rotation_errors_rad().end());
+    max_drift_m = std::max(max_drift_m, t.max_drift_m());
+  }
+  void print() const {
+    std::printf("label vs motion over %zu steps: translation p50 %.3f p99 %.3f max %.3f mm, rotation p99 %.5f max "
+                "%.5f rad, max episode drift %.2f mm\n",
+                translation_m.size(), 1e3 * percentile(translation_m, 0.5), 1e3 * percentile(translation_m, 0.99),
+                1e3 * percentile(translation_m, 1.0), percentile(rotation_rad, 0.99), percentile(rotation_rad, 1.0),
+                1e3 * max_drift_m);
+  }
+};
+
 int episode_count() {
   const char* env = std::getenv("SPACEVLA_EXPERT_EPISODES");
   if (env && std::atoi(env) > 0) return std::atoi(env);
@@ -138,6 +163,7 @@ constexpr uint64_t kFirstSeed = 1000;
 TEST(ScriptedExpert, CompletesRandomizedPickAndPlace) {
   const int n = episode_count();
   int success = 0, placed_ok = 0, disturbed = 0;
+  LabelMotionFigures labels;
   std::map<std::string, std::pair<int, int>> per_affordance;  // successes, episodes
   const char* only = std::getenv("SPACEVLA_EXPERT_ONLY");  // debugging: run just this episode index
   for (int ep = 0; ep < n; ++ep) {
@@ -149,6 +175,7 @@ TEST(ScriptedExpert, CompletesRandomizedPickAndPlace) {
     // the grasp.
     const bool ok = o.result.clean_success();
     disturbed += o.result.disturbed_before_grasp;
+    labels.add(o.result.label_motion);
     success += ok;
     // Placement alone: grasped and lifted (grasp done), released, at rest within the place radius.
     placed_ok += ev.grasp_done && ev.placed && ev.place_distance_m <= 0.03;
@@ -166,6 +193,45 @@ TEST(ScriptedExpert, CompletesRandomizedPickAndPlace) {
   std::printf("full-task success (monitor, grasp radius 2 cm, place radius 3 cm): %d / %d = %.1f %%; "
               "grasped+placed within 3 cm (any grasp point) %d / %d; object disturbed before the grasp %d\n",
               success, n, 100.0 * success / n, placed_ok, n, disturbed);
+  labels.print();
   if (only) return;
   EXPECT_GE(static_cast<double>(success) / n, 0.90);
+}
+
+// The recorded action is the motion (issue 7 section 3): every action the expert returns is executed
+// by the controller within its control step, so the tcp's measured motion t -> t+1 matches it. Over a
+// handful of episodes (both expert speeds: the default and collect's 7 mm step; side and top-down
+// grasps): per-step translation error p99 <= 1 mm, rotation p99 <= 0.01 rad, the labels summed over an
+// episode within 1 cm of the executed path, and no step clamped, speed-limited or re-anchored.
+TEST(ScriptedExpert, RecordedActionsAreTheExecutedMotion) {
+  LabelMotionFigures labels;
+  for (double step_m : {0.04, 0.007}) {
+    for (uint64_t seed : {3u, 1001u, 1003u}) {
+      sb::Simulator& sim = simulator();
+      sb::EpisodeConfig config;
+      config.seed = seed;
+      config.width = config.height = 16;
+      sb::ExpertConfig expert;
+      expert.max_step_m = step_m;
+      std::vector<std::string> phases;
+      const sb::ExpertRolloutResult r = sb::rollout_expert(sim, config, expert, kMaxSteps, [&](const sb::ExpertStep& s) {
+        phases.push_back(s.expert_phase);
+      });
+      if (std::getenv("LABEL_TRACE"))
+        for (size_t k = 0; k < r.label_motion.translation_errors_m().size(); ++k)
+          if (r.label_motion.translation_errors_m()[k] > 5e-4 || r.label_motion.rotation_errors_rad()[k] > 5e-3)
+            std::printf("step %3zu %-10s %.2f mm %.4f rad\n", k, phases[k].c_str(), 1e3 * r.label_motion.translation_errors_m()[k], r.label_motion.rotation_errors_rad()[k]);
+      SCOPED_TRACE(sim.episode().object + " " + sim.episode().affordance + " seed " + std::to_string(seed));
+      EXPECT_EQ(r.clamped_steps, 0);
+      EXPECT_EQ(r.speed_limited_steps, 0);
+      EXPECT_EQ(r.reanchored_steps, 0);
+      EXPECT_EQ(static_cast<int>(r.label_motion.translation_errors_m().size()), r.steps);
+      EXPECT_LE(r.label_motion.max_drift_m(), 0.01);
+      labels.add(r.label_motion);
+    }
+  }
+  labels.print();
+  EXPECT_LE(percentile(labels.translation_m, 0.99), 1e-3);
+  EXPECT_LE(percentile(labels.rotation_rad, 0.99), 0.01);
+  EXPECT_LE(labels.max_drift_m, 0.01);
 }

@@ -42,7 +42,12 @@
 //      the arm at q_cmd from mj_rne on the scratch data, kp = the position servo gain), which cancels
 //      the P-only servos' sag (up to ~0.003 rad) so the measured pose matches the commanded one; the
 //      arm ctrl is ramped LINEARLY from the previous step's ctrl to the new one over the N substeps
-//      (N = round(control_period_s / timestep) = 50 at 0.002 s), one mj_step per substep.
+//      (N = round(control_period_s / timestep) = 50 at 0.002 s), one mj_step per substep, plus (when
+//      velocity_feedforward is on) damping * (q_new - q_cmd) / control_period_s / kp: the joint
+//      damping resists the ramp's velocity, and without this term the arm trails the ramp by
+//      damping * velocity / kp (9 ms of motion at the shoulder: ~3 mm at 0.35 m/s), a lag that
+//      changes whenever the speed does, so a step's motion differed from its action by up to 3 mm.
+//      With it the tcp ends each step where the step commanded (label == motion, tests/sim_backend).
 //
 // Threading: one controller per mjData, not thread-safe. step() does not allocate.
 #pragma once
@@ -62,6 +67,11 @@ namespace spacevla::sim_backend {
 inline constexpr std::size_t kActionSize = 7;  // [dx dy dz droll dpitch dyaw gripper]
 using Action = std::array<double, kActionSize>;
 
+// An action's pose delta applied to a tool pose, as the controller composes its target (above):
+// translation added in the world frame, Rz(dyaw) Ry(dpitch) Rx(droll) left-multiplied (about the tcp,
+// which stays put). The gripper component is ignored. The one place of the action convention.
+Eigen::Isometry3d compose_action(const Eigen::Isometry3d& T_world_tcp, const Action& action);
+
 struct CartesianControllerConfig {
   double control_period_s = 0.1;     // 10 Hz: one action per 0.1 s of simulated time
   double max_translation_m = 0.05;   // per component, per step
@@ -75,6 +85,7 @@ struct CartesianControllerConfig {
   double joint_limit_margin_rad = 0.01;  // kept clear of the MJCF joint range
   double max_joint_speed_fraction = 0.8;  // of kUr3MaxSpeed
   bool gravity_feedforward = true;        // ctrl = q_cmd + g(q_cmd)/kp (cancels servo sag)
+  bool velocity_feedforward = true;       // ctrl += damping * dq/dt / kp (cancels the damping lag)
 };
 
 struct StepResult {
@@ -108,6 +119,12 @@ class CartesianController {
   StepResult step(const std::vector<double>& action) { return step(action.data(), action.size()); }
   StepResult step(const Action& action) { return step(action.data(), action.size()); }
 
+  // What step() would do with this action from the current state (clamping, IK residual, speed
+  // limit, re-anchoring), without doing it: mjData and the controller's state are untouched. Lets a
+  // demonstrator command only what the controller executes within one step. Throws as step() would.
+  StepResult preview(const double* action, std::size_t n) const;
+  StepResult preview(const Action& action) const { return preview(action.data(), action.size()); }
+
   // Throws std::invalid_argument as step() would; returns nothing.
   static void validate(const double* action, std::size_t n);
 
@@ -117,9 +134,16 @@ class CartesianController {
   const CartesianControllerConfig& config() const { return config_; }
 
  private:
-  Eigen::Isometry3d fk_tcp(const JointVector& q);       // on the scratch data
-  JointVector servo_targets(const JointVector& q);      // q + feed-forward, in ctrl range
-  void load_scratch(const JointVector& q);              // scratch qpos = d qpos with arm = q
+  struct Plan {  // steps 1-4 of one action
+    StepResult result;
+    JointVector q{};                                            // the new joint command
+    Eigen::Isometry3d T_world_tcpTarget = Eigen::Isometry3d::Identity();  // the target to commit
+  };
+  Plan plan(const double* action, std::size_t n) const;
+  // The scratch data is a cache: const methods may use it.
+  Eigen::Isometry3d fk_tcp(const JointVector& q) const;       // on the scratch data
+  JointVector servo_targets(const JointVector& q) const;      // q + gravity feed-forward, in ctrl range
+  void load_scratch(const JointVector& q) const;              // scratch qpos = d qpos with arm = q
 
   const mjModel* m_;
   mjData* d_;
@@ -127,8 +151,8 @@ class CartesianController {
   Ur3Indices idx_;
   int substeps_ = 0;
   mjData* scratch_ = nullptr;  // owned; kinematics for IK and feed-forward
-  std::vector<mjtNum> jacp_, jacr_, bias_;
-  std::array<double, 6> q_lo_{}, q_hi_{}, kp_{}, ctrl_lo_{}, ctrl_hi_{};
+  mutable std::vector<mjtNum> jacp_, jacr_, bias_;
+  std::array<double, 6> q_lo_{}, q_hi_{}, kp_{}, damping_{}, ctrl_lo_{}, ctrl_hi_{};
 
   JointVector q_cmd_{};
   JointVector ctrl_prev_{};

@@ -124,6 +124,11 @@ struct ExpertConfig {
   int close_steps = 5;
   int open_steps = 3;
   int settle_steps = 1;            // steps held at the grasp pose before closing
+  // With a controller (ScriptedExpert::set_controller): a step is shrunk until the controller's
+  // preview executes it unclamped, unscaled and with the IK converged within these residuals.
+  double ik_converged_m = 1e-4;
+  double ik_converged_rad = 1e-3;
+  int max_shrinks = 8;             // halvings at most (1/256 of the step)
   double reached_m = 1e-4;         // command-space goal tolerance
   double reached_rad = 1e-3;
   double resync_m = 0.03;
@@ -157,6 +162,12 @@ class ScriptedExpert {
   // Restarts at phase rise (the next act() adopts the measured tcp as the commanded pose).
   void reset();
 
+  // The controller that will execute the actions (non-owning; null: none). With it, every motion
+  // step is checked with CartesianController::preview and shrunk until the controller executes it
+  // exactly (no clamp, no joint-speed scaling, IK converged), so an action is the motion that follows
+  // it; large turns spread over more steps. The episode runner (expert_rollout) sets the Simulator's.
+  void set_controller(const CartesianController* controller) { controller_ = controller; }
+
   // The next action from the current state; advances the phase machine by one control step.
   Action act(const mjData* d);
 
@@ -174,6 +185,7 @@ class ScriptedExpert {
   Eigen::Matrix3d grasp_rotation(const Eigen::Isometry3d& T_world_grasp) const;
   // One step of the commanded pose towards (p, R), translation capped at step_m; true when reached.
   bool move_towards(const Eigen::Vector3d& p_goal, const Eigen::Matrix3d& R_goal, double step_m, Action& a);
+  bool executable(const Action& a) const;  // by the controller's preview (true without a controller)
   void enter(ExpertPhase p);
   bool robot_touches_table(const mjData* d) const;
   void plan_side_tilt(const mjData* d);
@@ -184,6 +196,7 @@ class ScriptedExpert {
   double horizontal_extent(const mjData* d, int geom) const;
 
   const mjModel* m_;
+  const CartesianController* controller_ = nullptr;
   TabletopIndices idx_;
   ExpertGrasp grasp_;
   Eigen::Vector3d p_world_place_;

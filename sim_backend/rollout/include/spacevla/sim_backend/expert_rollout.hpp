@@ -13,6 +13,7 @@
 #include <string>
 
 #include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/label_motion.hpp"
 #include "spacevla/sim_backend/simulator.hpp"
 
 namespace spacevla::sim_backend {
@@ -34,6 +35,8 @@ struct ExpertRolloutResult {
   bool disturbed_before_grasp = false;
   int clamped_steps = 0;     // actions the controller had to clamp (the expert stays inside the limits)
   int reanchored_steps = 0;  // steps whose target the controller re-anchored (out of reach)
+  int speed_limited_steps = 0;  // steps whose joint motion the controller scaled down
+  LabelMotionTracker label_motion;  // every action against the tcp motion that followed it
   int max_contacts = 0;           // most contacts in any observed state (the model's nconmax bounds it)
   int max_constraint_rows = 0;    // most constraint rows (njmax bounds them)
   bool clean_success() const { return events.place_success && !disturbed_before_grasp; }
