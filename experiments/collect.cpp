@@ -32,6 +32,8 @@
 #include "spacevla/anchor_server/service.hpp"
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
+#include "spacevla/sim_backend/label_motion.hpp"
+#include "spacevla/wire/convert.hpp"
 
 namespace spacevla::experiments {
 
@@ -44,6 +46,7 @@ namespace {
 
 constexpr uint64_t kAttemptStride = uint64_t{1} << 32;
 constexpr const char* kConfigFile = "collect_config.json";
+constexpr const char* kCreatedKey = "created_utc";  // in collect_config.json: names the episode directories
 
 std::string utc_timestamp() {
   const std::time_t now = std::time(nullptr);
@@ -84,6 +87,17 @@ void sync_filesystem(const fs::path& dir) {
   ::syncfs(fd);
   ::close(fd);
 }
+
+constexpr const char* kActionConvention =
+    "[dx dy dz droll dpitch dyaw gripper]: world-frame tcp translation (m), extrinsic world RPY about the tcp (rad), "
+    "gripper command 0 closed / 1 open";
+constexpr const char* kProprioConvention =
+    "[x y z roll pitch yaw gripper_opening]: tcp position (world, m), extrinsic world RPY R = Rz Ry Rx (rad, roll in "
+    "[0, 2 pi)), measured pad opening 0 closed / 1 open; the state each action was taken from";
+
+// The top-level key of dataset_statistics.json (OpenVLA's unnorm_key) and the dataset's name: the
+// no-anchor baseline gets its own, so both statistics files can sit side by side.
+std::string dataset_key(const CollectOptions& o) { return o.anchors ? o.dataset_name : o.dataset_name + "_no_anchors"; }
 
 // What shapes the data: a resumed collect must match it.
 json config_json(const CollectOptions& o) {
@@ -128,6 +142,8 @@ void validate(const CollectOptions& o) {
   parse_mask_mode(o.mode);
 }
 
+bool demonstration_ok(const RolloutResult& r) { return r.clean_success() && r.actions_executed_as_given(); }
+
 struct EpisodeOutcome {
   bool success = false;
   int attempts = 0;
@@ -137,14 +153,19 @@ struct EpisodeOutcome {
 // One worker's tools: a Simulator, and a marker on its own anchor-server scene.
 class Worker {
  public:
-  Worker(const CollectOptions& o, const std::string& address, int id)
-      : options_(o), sim_(sim_options(o)), client_(address, o.token),
-        // Scene ids carry the pid: two collects may share one --server.
-        marker_(client_, "collect_" + std::to_string(::getpid()) + "_w" + std::to_string(id),
-                MarkerOptions{parse_mask_mode(o.mode), 0.5}) {}
+  // `created_utc` names the episode directories (the dataset's creation time: a resume names its
+  // episodes as the interrupted run would have). Without anchors no anchor client is made at all.
+  Worker(const CollectOptions& o, const std::string& address, int id, std::string created_utc)
+      : options_(o), created_utc_(std::move(created_utc)), sim_(sim_options(o)) {
+    if (!o.anchors) return;
+    client_ = std::make_unique<AnchorClient>(address, o.token);
+    // Scene ids carry the pid: two collects may share one --server.
+    marker_ = std::make_unique<AnchorMarker>(*client_, "collect_" + std::to_string(::getpid()) + "_w" + std::to_string(id),
+                                             MarkerOptions{parse_mask_mode(o.mode), 0.5});
+  }
   ~Worker() {
     try {
-      marker_.end();
+      if (marker_) marker_->end();
     } catch (...) {  // the server may already be gone; the scene dies with its database
     }
   }
@@ -161,7 +182,7 @@ class Worker {
       if (ok || last_attempt) {
         outcome.success = ok;
         sync_filesystem(partial);
-        fs::rename(partial, out_dir / (episode_prefix(index) + "_" + utc_timestamp()));
+        fs::rename(partial, out_dir / (episode_prefix(index) + "_" + created_utc_));
         return outcome;
       }
     }
@@ -194,7 +215,7 @@ class Worker {
     json frames = json::array();
     int frame_count = 0;
     const RolloutResult result = run_expert_episode(
-        sim_, config, options_.anchors ? &marker_ : nullptr, expert, options_.max_steps, [&](const StepRecord& r) {
+        sim_, config, marker_.get(), expert, options_.max_steps, [&](const StepRecord& r) {
           const int k = r.obs.step_index;
           const std::string name = frame_name(k);
           pj::write_png_rgb((dir / "frames" / "raw" / name).string(), r.obs.frame.rgb);
@@ -225,8 +246,20 @@ class Worker {
     if (!trajectory || !train) throw std::runtime_error("cannot write the episode files in " + dir.string());
 
     const sb::EpisodeInfo& e = sim_.episode();
-    json annotations = {{"grasp_anchor", options_.anchors ? anchor_json(marker_.grasp_anchor()) : json(nullptr)},
-                        {"place_anchor", options_.anchors ? anchor_json(marker_.place_anchor()) : json(nullptr)},
+    // The anchors' parents as the anchor server's scene holds them, so that an anchor can be
+    // re-derived from the files alone: T_world_anchor = T_world_parent * T_parent_anchor (the object
+    // at its initial pose here; its pose per frame is in trajectory.jsonl).
+    json scene_objects = json::array();
+    const v1::CreateSceneRequest scene = tabletop_scene_request("", e.object, sb::object_pose(e.spec));
+    for (const v1::SceneObject& so : scene.objects()) {
+      pj::Isometry3d T_world_parent = pj::Isometry3d::Identity();
+      const std::string error = wire::from_proto(so.t_world_object(), "T_world_object", &T_world_parent);
+      if (!error.empty()) throw std::logic_error(error);
+      scene_objects.push_back({{"object_id", so.object_id()}, {"asset", so.asset()}, {"T_world_object", pose_json(T_world_parent)}});
+    }
+    json annotations = {{"grasp_anchor", marker_ ? anchor_json(marker_->grasp_anchor()) : json(nullptr)},
+                        {"place_anchor", marker_ ? anchor_json(marker_->place_anchor()) : json(nullptr)},
+                        {"scene_objects", std::move(scene_objects)},
                         {"grasp_anchor_p_object", {e.anchors.p_object_grasp.x(), e.anchors.p_object_grasp.y(),
                                                    e.anchors.p_object_grasp.z()}},
                         {"place_anchor_p_world", {e.anchors.p_world_place.x(), e.anchors.p_world_place.y(),
@@ -252,24 +285,30 @@ class Worker {
                      {"control_rate_hz", 10},
                      {"frames", frame_count},
                      {"steps", result.steps},
-                     {"expert_success", result.clean_success()},
+                     // A demonstration: the task done cleanly, and every action executed as given
+                     // (so each is the motion that followed it).
+                     {"expert_success", demonstration_ok(result)},
+                     {"actions_executed_as_given", result.actions_executed_as_given()},
                      {"task_success", ev.place_success},
                      {"object_disturbed_before_grasp", result.disturbed_before_grasp},
                      {"last_expert_phase", result.last_phase},
                      {"max_contacts", result.max_contacts},
                      {"max_constraint_rows", result.max_constraint_rows},
+                     {"controller",
+                      {{"clamped_steps", result.clamped_steps},
+                       {"speed_limited_steps", result.speed_limited_steps},
+                       {"reanchored_steps", result.reanchored_steps}}},
                      {"events", events_json(ev)},
-                     {"action_convention",
-                      "[dx dy dz droll dpitch dyaw gripper]: world-frame translation (m), extrinsic world RPY "
-                      "about the tcp (rad), gripper 0 closed / 1 open"}};
+                     {"action_convention", kActionConvention}};
     write_text(dir / "metadata.json", metadata.dump(2) + "\n");
-    return result.clean_success();
+    return demonstration_ok(result);
   }
 
   const CollectOptions& options_;
+  const std::string created_utc_;
   sb::Simulator sim_;
-  AnchorClient client_;
-  AnchorMarker marker_;
+  std::unique_ptr<AnchorClient> client_;  // null without anchors
+  std::unique_ptr<AnchorMarker> marker_;
 };
 
 // index -> directory name of the complete episodes in out_dir; removes partial ones.
@@ -322,7 +361,13 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
   const std::vector<int> train = train_episode_indices(o.episodes, o.train_fraction, o.seed);
   std::ofstream train_jsonl(out_dir / "openvla_train.jsonl"), val_jsonl(out_dir / "openvla_val.jsonl");
   std::vector<ActionRow> train_actions;
+  std::vector<ProprioRow> train_proprio;
   size_t train_trajectories = 0;
+  // Every included step's label against the motion that followed it, from the files themselves.
+  std::vector<double> label_translation_m, label_rotation_rad;
+  double max_drift_m = 0;
+  int episodes_drift_over_1cm = 0;
+  std::map<std::string, int> camera_mix;
   json manifest = json::array();
   std::map<std::string, std::pair<int, int>> per_affordance;
   int train_count = 0, val_count = 0;
@@ -350,6 +395,29 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
                         {"frames", meta.at("frames")}});
     if (!ok) continue;
     (is_train ? train_count : val_count) += 1;
+    camera_mix[meta.at("camera").get<std::string>()] += 1;
+    {
+      std::ifstream trajectory(out_dir / name / "trajectory.jsonl");
+      sb::LabelMotionTracker tracker;
+      std::optional<json> previous;
+      for (std::string line; std::getline(trajectory, line);) {
+        json row = json::parse(line);
+        const Eigen::Isometry3d T_world_tcp = pose_from_json(row.at("T_world_tcp"), name + " T_world_tcp");
+        if (previous) {
+          tracker.add(pose_from_json(previous->at("T_world_tcp"), name + " T_world_tcp"),
+                      previous->at("action").get<sb::Action>(), T_world_tcp);
+        }
+        if (row.at("action").is_null()) break;
+        if (is_train) train_proprio.push_back(proprio_row(T_world_tcp, row.at("gripper_opening").get<double>()));
+        previous = std::move(row);
+      }
+      const auto& t = tracker.translation_errors_m();
+      const auto& r = tracker.rotation_errors_rad();
+      label_translation_m.insert(label_translation_m.end(), t.begin(), t.end());
+      label_rotation_rad.insert(label_rotation_rad.end(), r.begin(), r.end());
+      max_drift_m = std::max(max_drift_m, tracker.max_drift_m());
+      episodes_drift_over_1cm += tracker.max_drift_m() > 0.01;
+    }
     std::ifstream in(out_dir / name / "openvla_train.jsonl");
     std::string line;
     bool any = false;
@@ -365,22 +433,53 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
     train_trajectories += any;
   }
   write_preview(out_dir, episodes, o.episodes);
+  if (train_proprio.size() != train_actions.size()) {
+    throw std::runtime_error(out_dir.string() + ": the training episodes' trajectory.jsonl and openvla_train.jsonl "
+                             "disagree on the number of actions");
+  }
   json stats = json::object();
+  json outside = nullptr;
   if (!train_actions.empty()) {
-    stats[o.dataset_name] = to_json(compute_action_statistics(train_actions, train_trajectories));
+    const ActionStatistics action_stats = compute_action_statistics(train_actions, train_trajectories);
+    stats[dataset_key(o)] = to_json(action_stats, compute_action_statistics(train_proprio, train_trajectories));
+    outside = fraction_outside_q01_q99(train_actions, action_stats);
   }
   write_text(out_dir / "dataset_statistics.json", stats.dump(2) + "\n");
+  auto sorted = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v;
+  };
+  json label_motion = nullptr;
+  if (!label_translation_m.empty()) {
+    const std::vector<double> t = sorted(label_translation_m), r = sorted(label_rotation_rad);
+    label_motion = {{"steps", t.size()},
+                    {"translation_error_m",
+                     {{"p50", quantile_sorted(t, 0.5)}, {"p99", quantile_sorted(t, 0.99)}, {"max", t.back()}}},
+                    {"rotation_error_rad",
+                     {{"p50", quantile_sorted(r, 0.5)}, {"p99", quantile_sorted(r, 0.99)}, {"max", r.back()}}},
+                    {"max_episode_drift_m", max_drift_m},
+                    {"episodes_drift_over_1cm", episodes_drift_over_1cm}};
+  }
   json affordances = json::object();
   for (const auto& [k, v] : per_affordance) affordances[k] = {{"expert_success", v.first}, {"episodes", v.second}};
   write_text(out_dir / "dataset.json",
-             json{{"name", o.dataset_name},
+             json{{"name", dataset_key(o)},
                   {"config", config_json(o)},
                   {"episodes", manifest},
                   {"train_episodes", train_count},
                   {"val_episodes", val_count},
                   {"excluded_episodes", summary->failed_episodes},
                   {"frames", summary->frames},
-                  {"per_affordance", affordances}}
+                  {"per_affordance", affordances},
+                  {"camera_mix", camera_mix},
+                  // Each included step's action against the tcp motion that followed it
+                  // (sim_backend/label_motion.hpp), from trajectory.jsonl.
+                  {"label_motion", label_motion},
+                  // Per action dimension, the fraction of training actions outside the training
+                  // split's [q01, q99] (what OpenVLA's BOUNDS_Q99 normalisation clips).
+                  {"action_outside_q01_q99", outside},
+                  {"action_convention", kActionConvention},
+                  {"proprio_convention", kProprioConvention}}
                      .dump(1) +
                  "\n");
   if (!train_jsonl.flush() || !val_jsonl.flush()) throw std::runtime_error("cannot write the split jsonl files");
@@ -414,18 +513,26 @@ CollectSummary run_collect(const CollectOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
   const fs::path out_dir = options.out_dir;
   fs::create_directories(out_dir);
-  const json config = config_json(options);
+  json config = config_json(options);
   const fs::path config_path = out_dir / kConfigFile;
+  std::string created_utc = utc_timestamp();
   if (fs::exists(config_path)) {
     json existing = read_json(config_path);
+    if (existing.contains(kCreatedKey)) {
+      created_utc = existing.at(kCreatedKey).get<std::string>();
+      if (!std::regex_match(created_utc, std::regex(R"(\d{8}T\d{6}Z)")))
+        throw std::runtime_error(config_path.string() + ": created_utc '" + created_utc + "' is not YYYYMMDDTHHMMSSZ");
+    }
     json a = existing, b = config;
     a.erase("episodes");  // a resume may ask for more (or fewer) episodes of the same dataset
     b.erase("episodes");
+    a.erase(kCreatedKey);
     if (a != b) {
       throw std::runtime_error(out_dir.string() + " holds a dataset collected with other options (" + existing.dump() +
                                "); pass a fresh --out or the same options");
     }
   }
+  config[kCreatedKey] = created_utc;
   write_text(config_path, config.dump(2) + "\n");
 
   const std::map<int, std::string> done = scan_episodes(out_dir);
@@ -467,7 +574,7 @@ CollectSummary run_collect(const CollectOptions& options) {
     std::exception_ptr failure;
     auto work = [&](int id) {
       try {
-        Worker worker(options, address, id);
+        Worker worker(options, address, id, created_utc);
         for (size_t k; !stop && (k = next++) < pending.size();) {
           const int index = pending[k];
           const EpisodeOutcome outcome = worker.collect(index, out_dir);

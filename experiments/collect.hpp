@@ -4,29 +4,41 @@
 // pose, grasp affordance, place spot; camera mode drawn from the seed unless fixed), run by the
 // scripted expert with its anchors on an anchor server (AnchorMarker: masks re-projected every step,
 // the grasp anchor retired at the grasp event). A failed demonstration (the task rules' full-task
-// failure, or the object pushed before the grasp: RolloutResult::clean_success) is re-drawn with the next
+// failure, the object pushed before the grasp: RolloutResult::clean_success, or an action the controller
+// could not execute as given: RolloutResult::actions_executed_as_given) is re-drawn with the next
 // attempt's seed (base + i + attempt * 2^32), up to max_attempts; so episode i is deterministic for a
 // base seed, whatever the worker count or how often the job was interrupted.
 //
 // Layout under out_dir:
-//   collect_config.json            the options that shape the data (a resume must match them)
-//   episode_XXXX_<UTC timestamp>/  one per episode, complete or absent: written to
-//                                  .episode_XXXX.partial/, synced, then renamed
+//   collect_config.json            the options that shape the data (a resume must match them) and
+//                                  created_utc, the dataset's creation time
+//   episode_XXXX_<created_utc>/    one per episode, complete or absent: written to
+//                                  .episode_XXXX.partial/, synced, then renamed. Named by the
+//                                  dataset's creation time, so that a resumed dataset is byte for byte
+//                                  the uninterrupted one (every file, the manifest's names included)
 //     frames/raw/NNNN.png          the rendered RGB observation of step NNNN
 //     frames/marked/NNNN.png       the same with the anchor masks composited (what the VLA sees)
 //     trajectory.jsonl             per observation: time, joints, tcp pose, gripper opening, the
 //                                  action taken from it (null on the last), gripper command, task
 //                                  stage, expert phase, object pose, task events
-//     annotations.json             the anchors as stored (object-relative poses, radii) and per frame
-//                                  the camera and each drawn anchor's image-space mask (centre, box,
-//                                  pixels, visible fraction, occlusion)
-//     metadata.json                object, affordance, seeds, camera, image size, mask mode, outcome
+//     annotations.json             the anchors as stored (object-relative poses, radii; ids derived
+//                                  from the seed), their parents' poses (scene_objects: the table,
+//                                  the object at its initial pose) and per frame the camera (pose,
+//                                  intrinsics, distortion) and each drawn anchor's image-space mask
+//                                  (centre, box, pixels, visible fraction, occlusion)
+//     metadata.json                object, affordance, seeds, camera, image size, mask mode, outcome,
+//                                  what the controller did with the actions
 //     openvla_train.jsonl          per action: {"image", "instruction", "action"} (image relative to
 //                                  the episode directory)
-//   dataset.json                   the manifest: every episode's directory, split, outcome, frames
+//   dataset.json                   the manifest: every episode's directory, split, outcome, frames;
+//                                  the camera mix; label_motion (each action against the tcp motion
+//                                  that followed it, from the trajectories) and the fraction of
+//                                  training actions outside q01..q99 per dimension
 //   openvla_train.jsonl, openvla_val.jsonl
 //                                  the episode files concatenated by split (images relative to out_dir)
-//   dataset_statistics.json        OpenVLA action statistics from the TRAINING split only
+//   dataset_statistics.json        OpenVLA action and proprio statistics from the TRAINING split only,
+//                                  under the dataset's key (dataset_name, + "_no_anchors" for the
+//                                  baseline)
 //   preview.png                    the first 24 episodes at a glance (a marked frame a third in)
 // The split is by episode: a seeded permutation of the indices, the first round(N * train_fraction)
 // train (120 / 80 for 200). Episodes whose every attempt failed are kept (outcome recorded) but left

@@ -37,12 +37,32 @@ ActionStatistics compute_action_statistics(const std::vector<ActionRow>& actions
   return s;
 }
 
-nlohmann::json to_json(const ActionStatistics& s) {
+nlohmann::json to_json(const ActionStatistics& a, const ActionStatistics& p) {
   return {{"action",
-           {{"mean", s.mean}, {"std", s.std}, {"min", s.min}, {"max", s.max}, {"q01", s.q01}, {"q99", s.q99},
-            {"mask", s.mask}}},
-          {"num_transitions", s.num_transitions},
-          {"num_trajectories", s.num_trajectories}};
+           {{"mean", a.mean}, {"std", a.std}, {"min", a.min}, {"max", a.max}, {"q01", a.q01}, {"q99", a.q99},
+            {"mask", a.mask}}},
+          {"proprio", {{"mean", p.mean}, {"std", p.std}, {"min", p.min}, {"max", p.max}, {"q01", p.q01}, {"q99", p.q99}}},
+          {"num_transitions", a.num_transitions},
+          {"num_trajectories", a.num_trajectories}};
+}
+
+ProprioRow proprio_row(const Eigen::Isometry3d& T_world_tcp, double gripper_opening) {
+  const Eigen::Matrix3d R = T_world_tcp.linear();
+  const Eigen::Vector3d p = T_world_tcp.translation();
+  double roll = std::atan2(R(2, 1), R(2, 2));
+  if (roll < 0) roll += 2 * M_PI;
+  const double pitch = std::asin(std::clamp(-R(2, 0), -1.0, 1.0));
+  const double yaw = std::atan2(R(1, 0), R(0, 0));
+  return {p.x(), p.y(), p.z(), roll, pitch, yaw, gripper_opening};
+}
+
+ActionRow fraction_outside_q01_q99(const std::vector<ActionRow>& rows, const ActionStatistics& stats) {
+  ActionRow fraction{};
+  if (rows.empty()) return fraction;
+  for (const ActionRow& r : rows)
+    for (int k = 0; k < kActionDims; ++k) fraction[k] += (r[k] < stats.q01[k] || r[k] > stats.q99[k]) ? 1.0 : 0.0;
+  for (double& f : fraction) f /= static_cast<double>(rows.size());
+  return fraction;
 }
 
 }  // namespace spacevla::experiments

@@ -1,5 +1,6 @@
 #include "episode_json.hpp"
 
+#include <array>
 #include <stdexcept>
 
 #include "spacevla/projection/pose.hpp"
@@ -17,10 +18,25 @@ json pose_json(const Eigen::Isometry3d& T) {
   return {{"p", {p.x(), p.y(), p.z()}}, {"q_wxyz", {q.qw, q.qx, q.qy, q.qz}}};
 }
 
+Eigen::Isometry3d pose_from_json(const json& j, const std::string& what) {
+  try {
+    const std::array<double, 3> p = j.at("p").get<std::array<double, 3>>();
+    const std::array<double, 4> q = j.at("q_wxyz").get<std::array<double, 4>>();
+    const pj::QuatWxyz quat{q[0], q[1], q[2], q[3]};
+    const std::string error = pj::check_unit_quat(quat, "q_wxyz");
+    if (!error.empty()) throw std::runtime_error(error);
+    return pj::make_pose(Eigen::Vector3d(p[0], p[1], p[2]), pj::to_eigen(quat));
+  } catch (const std::exception& e) {
+    throw std::runtime_error(what + ": " + e.what());
+  }
+}
+
 json camera_json(const pj::Camera& c) {
   const pj::Intrinsics& k = c.intrinsics;
+  const pj::Distortion& d = c.distortion;
   return {{"T_world_cam", pose_json(c.T_world_cam)},
-          {"intrinsics", {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}}}};
+          {"intrinsics", {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}}},
+          {"distortion", {{"k1", d.k1}, {"k2", d.k2}, {"p1", d.p1}, {"p2", d.p2}, {"k3", d.k3}}}};
 }
 
 json events_json(const sb::TaskEvents& e) {

@@ -5,6 +5,8 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
+#include <string>
+
 #include "spacevla/projection/camera.hpp"
 #include "spacevla/sim_backend/task_monitor.hpp"
 #include "spacevla/v1/anchor.pb.h"
@@ -12,7 +14,10 @@
 namespace spacevla::experiments {
 
 nlohmann::json pose_json(const Eigen::Isometry3d& T);              // {"p": [x y z], "q_wxyz": [w x y z]}
-nlohmann::json camera_json(const projection::Camera& camera);      // T_world_cam + intrinsics
+// pose_json's inverse; throws std::runtime_error naming `what` for a malformed or non-unit pose.
+Eigen::Isometry3d pose_from_json(const nlohmann::json& j, const std::string& what);
+// T_world_cam + intrinsics + distortion {k1 k2 p1 p2 k3} (OpenCV's, projection/camera.hpp)
+nlohmann::json camera_json(const projection::Camera& camera);
 nlohmann::json events_json(const sim_backend::TaskEvents& events);
 nlohmann::json anchor_json(const v1::Anchor& anchor);              // as stored: parent, T_parent_anchor, radius
 nlohmann::json mask_json(const v1::AnchorMask& mask);              // kind, centre, box, pixels, visibility

@@ -37,8 +37,13 @@
   The `tcp` site is centred between the pads (0.08 m beyond the flange along flange z), same
   orientation as the flange.
 
-  Arm actuators: position servos (kp per joint) with forcerange = the UR3 joint torques
-  56/56/28/12/12/12 Nm and ctrlrange = the joint range (+-2 pi). Joint damping = torque / max speed
+  Arm actuators: PD position servos, force = kp (ctrl - q) - kv qdot (MuJoCo `general` actuators,
+  gainprm kp, biasprm "0 -kp -kv"), with forcerange = the UR3 joint torques 56/56/28/12/12/12 Nm and
+  ctrlrange = the joint range (+-2 pi). kv = 33/78/30/7/7/4 N m s/rad makes each joint's servo about
+  0.8 of critically damped at the working posture: with kp alone (damping ratio ~0.15 at the
+  shoulder) every change of speed rang on for several control steps and a step's tcp motion differed
+  from its action by up to 3 mm; the Cartesian controller feeds the velocity forward through
+  (damping + kv) / kp, so a steady motion is tracked without lag. Joint damping = torque / max speed
   (180 deg/s for joints 1-3, 360 deg/s for the wrists), so a saturated joint moves at about its rated
   speed (gravity can push it ~25 % past that; the controller should limit speed itself);
   armature stands in for the reflected rotor inertia and keeps the servos stable at

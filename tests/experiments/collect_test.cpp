@@ -99,8 +99,23 @@ TEST(DatasetStatistics, MatchNumpyConventions) {
   EXPECT_DOUBLE_EQ(s.std[2], 0);
   EXPECT_EQ(s.num_transitions, 101u);
   EXPECT_EQ(s.num_trajectories, 3u);
-  const json j = ex::to_json(s);
+  const json j = ex::to_json(s, s);
   EXPECT_EQ(j["action"]["mask"], json({true, true, true, true, true, true, false}));
+  EXPECT_EQ(j["proprio"]["q99"][0], 99.0);
+  EXPECT_FALSE(j["proprio"].contains("mask"));  // OpenVLA's proprio block has none
+  // 1 of 101 strictly below q01 and 1 strictly above q99 in dimension 0; none in the constant one.
+  const ex::ActionRow outside = ex::fraction_outside_q01_q99(rows, s);
+  EXPECT_DOUBLE_EQ(outside[0], 2.0 / 101);
+  EXPECT_DOUBLE_EQ(outside[2], 0.0);
+  // Proprio orientation: the tool pointing down (tool z = -world z) is roll pi, never -pi.
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix() *
+               Eigen::AngleAxisd(-1e-9, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(0.3, -0.1, 0.2);
+  const ex::ProprioRow p = ex::proprio_row(T, 0.4);
+  EXPECT_NEAR(p[3], M_PI, 1e-6);
+  EXPECT_NEAR(p[0], 0.3, 1e-15);
+  EXPECT_EQ(p[6], 0.4);
   EXPECT_DOUBLE_EQ(ex::quantile_sorted({0, 10}, 0.25), 2.5);
   EXPECT_THROW(ex::compute_action_statistics({}, 0), std::invalid_argument);
 }

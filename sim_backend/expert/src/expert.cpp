@@ -202,11 +202,13 @@ bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal
   double angle = err.angle();
   if (angle > kPi) angle -= 2 * kPi;
   // The step towards the goal, shrunk (halved, up to max_shrinks times) until the controller executes
-  // it exactly within this control step: the recorded action is then the motion that follows.
+  // it exactly within this control step: the recorded action is then the motion that follows. If no
+  // fraction of it is executable (the goal lies past a joint limit or the workspace edge, so that even
+  // a sliver re-anchors), the full step is sent: the controller then moves as far as it can (and
+  // says so, StepResult::target_reanchored), which is how such a goal is still approached.
   Vector3d dp, rpy;
   double step_angle = 0;
-  double scale = 1;
-  for (int shrink = 0;; ++shrink, scale *= 0.5) {
+  auto propose = [&](double scale) {
     dp = n > scale * step ? Vector3d(dp_goal * (scale * step / n)) : dp_goal;
     step_angle = std::clamp(angle, -scale * cfg_.max_rot_rad, scale * cfg_.max_rot_rad);
     rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
@@ -214,8 +216,14 @@ bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal
       a[i] = dp[i];
       a[3 + i] = rpy[i];
     }
-    if (shrink >= cfg_.max_shrinks || executable(a)) break;
+  };
+  bool found = false;
+  double scale = 1;
+  for (int shrink = 0; shrink <= cfg_.max_shrinks && !found; ++shrink, scale *= 0.5) {
+    propose(scale);
+    found = executable(a);
   }
+  if (!found) propose(1.0);
   T_world_tcpCmd_.translation() += dp;
   T_world_tcpCmd_.linear() = rot_of_rpy(rpy) * T_world_tcpCmd_.linear();
   return n - dp.norm() <= cfg_.reached_m && std::abs(angle - step_angle) <= cfg_.reached_rad;

@@ -125,9 +125,12 @@ struct ExpertConfig {
   int open_steps = 3;
   int settle_steps = 1;            // steps held at the grasp pose before closing
   // With a controller (ScriptedExpert::set_controller): a step is shrunk until the controller's
-  // preview executes it unclamped, unscaled and with the IK converged within these residuals.
-  double ik_converged_m = 1e-4;
-  double ik_converged_rad = 1e-3;
+  // preview executes it unclamped, unscaled and with the IK converged within these residuals (a
+  // step's motion then differs from its action by at most twice them: this step's residual and the
+  // previous one's; near the shoulder singularity the damped IK converges slowly, and a tighter bound
+  // would shrink steps to nothing there).
+  double ik_converged_m = 4e-4;
+  double ik_converged_rad = 4e-3;
   int max_shrinks = 8;             // halvings at most (1/256 of the step)
   double reached_m = 1e-4;         // command-space goal tolerance
   double reached_rad = 1e-3;

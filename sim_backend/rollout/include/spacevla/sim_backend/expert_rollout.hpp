@@ -40,6 +40,12 @@ struct ExpertRolloutResult {
   int max_contacts = 0;           // most contacts in any observed state (the model's nconmax bounds it)
   int max_constraint_rows = 0;    // most constraint rows (njmax bounds them)
   bool clean_success() const { return events.place_success && !disturbed_before_grasp; }
+  // Every action executed as given (none clamped, joint-speed scaled or re-anchored), so each is
+  // the motion that followed it; the expert sends an unexecutable step only when no fraction of it
+  // is executable (a goal past the reach), and collect re-draws such a demonstration.
+  bool actions_executed_as_given() const {
+    return clamped_steps == 0 && speed_limited_steps == 0 && reanchored_steps == 0;
+  }
 };
 
 // sim.reset(config), then the loop. on_step is called for every observation (the first right after
