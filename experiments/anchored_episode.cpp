@@ -69,9 +69,10 @@ void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& si
   // normal. Grasp: the affordance's grasp site on the object (its z is the approach, outward).
   // Place: on the table top, normal up.
   auto create_anchor = [this](v1::AnchorKind kind, double radius_m, const char* parent,
-                              const pj::Isometry3d& T_parent_anchor) {
+                              const pj::Isometry3d& T_parent_anchor, const std::string& anchor_id) {
     v1::CreateAnchorRequest req;
     req.set_scene_id(scene_id_);
+    req.set_anchor_id(anchor_id);
     req.set_kind(kind);
     req.set_radius_m(radius_m);
     req.set_author("expert");
@@ -79,10 +80,10 @@ void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& si
     wire::to_proto(T_parent_anchor, req.mutable_explicit_pose()->mutable_t_parent_anchor());
     return client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
   };
-  grasp_ = create_anchor(v1::GRASP, episode.anchors.grasp_radius_m, kObjectId, episode.T_object_grasp);
+  grasp_ = create_anchor(v1::GRASP, episode.anchors.grasp_radius_m, kObjectId, episode.T_object_grasp, grasp_id_);
   const pj::Isometry3d T_world_place = pj::make_pose(episode.anchors.p_world_place, pj::Quaterniond::Identity());
   place_ = create_anchor(v1::PLACE, episode.anchors.place_radius_m, kTableId,
-                         pj::Isometry3d(table_pose().inverse() * T_world_place));
+                         pj::Isometry3d(table_pose().inverse() * T_world_place), place_id_);
   post_grasp_ = false;
   first_frame_ = true;
 }

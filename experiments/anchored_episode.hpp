@@ -50,6 +50,13 @@ class AnchorMarker {
 
   // Creates (replacing) the scene and the episode's two anchors. Throws RpcError.
   void begin(const sim_backend::EpisodeInfo& episode, const sim_backend::Simulator& sim);
+  // The ids the next begin() asks the server to give the two anchors (CreateAnchorRequest.anchor_id:
+  // [A-Za-z0-9_.-]{1,64}, unique on the server); empty: the server picks (random) ids. collect derives
+  // them from the episode's seed, so that its files are the same bytes whenever they are recorded.
+  void set_anchor_ids(std::string grasp_id, std::string place_id) {
+    grasp_id_ = std::move(grasp_id);
+    place_id_ = std::move(place_id);
+  }
   // Marks one observation into `marked` (RGB, the frame's size); on the step the grasp completes
   // first moves the scene to POST_GRASP. `masks` receives the server's per-anchor mask annotations.
   void mark(const sim_backend::SimObservation& obs, cv::Mat3b* marked, v1::RenderMasksResponse* masks);
@@ -65,6 +72,7 @@ class AnchorMarker {
   std::string scene_id_;
   MarkerOptions options_;
   v1::Anchor grasp_, place_;
+  std::string grasp_id_, place_id_;  // requested for the next begin(); empty: the server's choice
   v1::RenderMasksRequest request_;  // reused: only poses, camera and pixels change per step
   bool active_ = false;
   bool post_grasp_ = false;

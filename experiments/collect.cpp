@@ -214,6 +214,12 @@ class Worker {
     const std::string instruction = options_.anchors ? kAnchorInstruction : kNoAnchorInstruction;
     json frames = json::array();
     int frame_count = 0;
+    if (marker_) {
+      // Anchor ids from the dataset and the seed, not random: the files are the same bytes whenever
+      // this episode is recorded (a resume), and two datasets sharing one --server do not collide.
+      const std::string id = "ds" + created_utc_ + "_s" + std::to_string(seed);
+      marker_->set_anchor_ids(id + "_grasp", id + "_place");
+    }
     const RolloutResult result = run_expert_episode(
         sim_, config, marker_.get(), expert, options_.max_steps, [&](const StepRecord& r) {
           const int k = r.obs.step_index;

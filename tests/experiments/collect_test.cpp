@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -13,6 +14,7 @@
 #include "anchored_episode.hpp"
 #include "collect.hpp"
 #include "dataset_stats.hpp"
+#include "episode_json.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -61,6 +63,15 @@ std::map<int, fs::path> episode_dirs(const std::string& out) {
     if (name.rfind("episode_", 0) == 0) dirs[std::stoi(name.substr(8, 4))] = e.path();
   }
   return dirs;
+}
+
+// relative path -> bytes of every regular file under `dir`.
+std::map<std::string, std::string> all_files(const fs::path& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.is_regular_file()) files[fs::relative(e.path(), dir).string()] = slurp(e.path());
+  }
+  return files;
 }
 
 size_t count_files(const fs::path& dir) {
@@ -164,6 +175,40 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
     const json ann = read_json(dir / "annotations.json");
     EXPECT_EQ(ann["grasp_anchor"]["parent_object_id"], "object");
     EXPECT_EQ(ann["place_anchor"]["parent_object_id"], "table");
+    // Anchor ids from the dataset's creation time and the episode's seed (the same bytes on a resume).
+    const std::string id = "ds" + read_json(fs::path(o.out_dir) / "collect_config.json")["created_utc"].get<std::string>() +
+                           "_s" + std::to_string(meta["seed"].get<uint64_t>());
+    EXPECT_EQ(ann["grasp_anchor"]["anchor_id"], id + "_grasp");
+    EXPECT_EQ(ann["place_anchor"]["anchor_id"], id + "_place");
+    EXPECT_EQ(dir.filename().string().substr(13), read_json(fs::path(o.out_dir) / "collect_config.json")["created_utc"]);
+    // Every anchor re-derived from the files alone: its parent's saved pose times the stored
+    // object-relative pose lands on the anchor's world point (the place anchor on the table; the
+    // grasp anchor on the object at its initial pose).
+    std::map<std::string, Eigen::Isometry3d> parents;
+    for (const json& so : ann["scene_objects"]) {
+      parents[so["object_id"].get<std::string>()] = ex::pose_from_json(so["T_world_object"], "scene_objects");
+    }
+    ASSERT_EQ(parents.size(), 2u);
+    EXPECT_EQ(ann["scene_objects"][1]["asset"], meta["object"]);
+    for (const char* key : {"place_anchor", "grasp_anchor"}) {
+      const json& anchor = ann[key];
+      const Eigen::Vector3d p_world = parents.at(anchor["parent_object_id"].get<std::string>()) *
+                                      ex::pose_from_json(anchor["T_parent_anchor"], key).translation();
+      const Eigen::Vector3d expected(anchor["p_world_initial"][0].get<double>(), anchor["p_world_initial"][1].get<double>(),
+                                     anchor["p_world_initial"][2].get<double>());
+      EXPECT_LT((p_world - expected).norm(), 1e-9) << key;
+    }
+    const Eigen::Vector3d place(ann["place_anchor_p_world"][0].get<double>(), ann["place_anchor_p_world"][1].get<double>(),
+                                ann["place_anchor_p_world"][2].get<double>());
+    EXPECT_LT((parents.at("table") * ex::pose_from_json(ann["place_anchor"]["T_parent_anchor"], "place").translation() -
+               place).norm(), 1e-9);
+    // The camera model as the masks used it, distortion included (k1 k2 p1 p2 k3, OpenCV's).
+    const json& camera = ann["frames"][0]["camera"];
+    for (const char* k : {"k1", "k2", "p1", "p2", "k3"}) EXPECT_TRUE(camera["distortion"][k].is_number()) << k;
+    EXPECT_EQ(camera["intrinsics"]["width"], 96);
+    // Every action was executed as given, and the controller says so.
+    EXPECT_TRUE(meta["actions_executed_as_given"].get<bool>());
+    EXPECT_EQ(meta["controller"]["reanchored_steps"], 0);
     ASSERT_EQ(ann["frames"].size(), static_cast<size_t>(frames));
     int pre = 0, post = 0;
     for (size_t k = 0; k < trajectory.size(); ++k) {
@@ -203,6 +248,25 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
   }
   EXPECT_EQ(stats["spacevla_tabletop"]["num_transitions"], train_actions.size());
   EXPECT_EQ(stats["spacevla_tabletop"]["num_trajectories"], 2);
+  // proprio: the state each training action was taken from, [x y z roll pitch yaw gripper_opening].
+  const json& proprio = stats["spacevla_tabletop"]["proprio"];
+  ASSERT_EQ(proprio["mean"].size(), 7u);
+  for (const char* k : {"std", "min", "max", "q01", "q99"}) EXPECT_EQ(proprio[k].size(), 7u) << k;
+  EXPECT_GT(proprio["min"][2].get<double>(), 0.0);              // the tcp stays above the floor
+  EXPECT_NEAR(proprio["mean"][3].get<double>(), M_PI, 1.0);      // tool down: roll ~ pi, never wrapped
+  EXPECT_GE(proprio["min"][6].get<double>(), 0.0);
+  EXPECT_LE(proprio["max"][6].get<double>(), 1.0);
+  EXPECT_LT(proprio["min"][6].get<double>(), 0.5);  // closed on the object for part of each episode
+  // The labels are the motion, measured from the files: every step's action against the tcp motion
+  // that followed it.
+  const json& lm = manifest["label_motion"];
+  EXPECT_EQ(lm["steps"].get<size_t>(), train_actions.size() + val_rows.size());
+  EXPECT_LE(lm["translation_error_m"]["p99"].get<double>(), 1e-3);
+  EXPECT_LE(lm["rotation_error_rad"]["p99"].get<double>(), 0.01);
+  EXPECT_LE(lm["max_episode_drift_m"].get<double>(), 0.01);
+  EXPECT_EQ(lm["episodes_drift_over_1cm"], 0);
+  ASSERT_EQ(manifest["action_outside_q01_q99"].size(), 7u);
+  EXPECT_EQ(manifest["name"], "spacevla_tabletop");
   // The dataset at a glance: one captioned tile per episode (96 px frames shown at 160 px).
   const cv::Mat preview = cv::imread((fs::path(o.out_dir) / "preview.png").string());
   EXPECT_EQ(preview.cols, 4 + 3 * (160 + 4));
@@ -210,8 +274,7 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
 
   // Interrupt: episode 1 lost, a half-written one left behind. The resume re-records only episode 1,
   // identically (deterministic per seed), and leaves the others alone.
-  const std::string trajectory_1 = slurp(dirs[1] / "trajectory.jsonl");
-  const std::string png_1 = slurp(dirs[1] / "frames" / "marked" / "0010.png");
+  const std::map<std::string, std::string> before = all_files(o.out_dir);
   fs::remove_all(dirs[1]);
   fs::create_directories(fs::path(o.out_dir) / ".episode_0001.partial" / "frames");
   std::ofstream(fs::path(o.out_dir) / ".episode_0001.partial" / "trajectory.jsonl") << "{\"truncated";
@@ -223,8 +286,18 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
   ASSERT_EQ(after.size(), 3u);
   EXPECT_EQ(after.at(0), dirs[0]);
   EXPECT_EQ(after.at(2), dirs[2]);
-  EXPECT_EQ(slurp(after.at(1) / "trajectory.jsonl"), trajectory_1);
-  EXPECT_EQ(slurp(after.at(1) / "frames" / "marked" / "0010.png"), png_1);
+  // Byte for byte the uninterrupted dataset: every file (frames, trajectories, annotations with their
+  // anchor ids, metadata, the manifest, split files, statistics, preview) and every name.
+  const std::map<std::string, std::string> resumed = all_files(o.out_dir);
+  EXPECT_EQ(resumed.size(), before.size());
+  for (const auto& [name, bytes] : before) {
+    const auto it = resumed.find(name);
+    if (it == resumed.end()) {
+      ADD_FAILURE() << name << " missing after the resume";
+    } else {
+      EXPECT_TRUE(it->second == bytes) << name << " differs after the resume";
+    }
+  }
 
   // A resume with options that change the data is refused, naming the folder.
   ex::CollectOptions other = o;
@@ -237,17 +310,35 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
   }
 }
 
-TEST(Collect, NoAnchorBaselineWritesUnmarkedFramesAndItsInstruction) {
-  ex::CollectOptions o = small("noanchor", 1);
+// The no-anchor baseline under the paper's fixed camera (--no-anchors --camera static): no anchor
+// client at all (an empty address used to print gRPC's "target uri is not valid"), unmarked frames,
+// its own instruction and its own statistics key, and one camera for every frame of every episode.
+TEST(Collect, NoAnchorBaselineUnderTheFixedCamera) {
+  ex::CollectOptions o = small("noanchor", 2);
   o.anchors = false;
-  o.workers = 1;
+  o.camera = "static";
+  testing::internal::CaptureStderr();
   ex::run_collect(o);
+  const std::string stderr_text = testing::internal::GetCapturedStderr();
+  EXPECT_EQ(stderr_text.find("target uri"), std::string::npos) << stderr_text;
   const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
-  ASSERT_EQ(dirs.size(), 1u);
-  const fs::path dir = dirs.begin()->second;
-  EXPECT_EQ(slurp(dir / "frames" / "raw" / "0003.png"), slurp(dir / "frames" / "marked" / "0003.png"));
-  EXPECT_EQ(read_jsonl(dir / "openvla_train.jsonl")[0]["instruction"], std::string(spacevla::experiments::kNoAnchorInstruction));
-  EXPECT_TRUE(read_json(dir / "annotations.json")["grasp_anchor"].is_null());
+  ASSERT_EQ(dirs.size(), 2u);
+  std::set<std::string> cameras;
+  for (const auto& [index, dir] : dirs) {
+    EXPECT_EQ(slurp(dir / "frames" / "raw" / "0003.png"), slurp(dir / "frames" / "marked" / "0003.png"));
+    EXPECT_EQ(read_jsonl(dir / "openvla_train.jsonl")[0]["instruction"], std::string(spacevla::experiments::kNoAnchorInstruction));
+    const json ann = read_json(dir / "annotations.json");
+    EXPECT_TRUE(ann["grasp_anchor"].is_null());
+    EXPECT_EQ(read_json(dir / "metadata.json")["camera"], "static");
+    for (const json& frame : ann["frames"]) cameras.insert(frame["camera"].dump());
+  }
+  EXPECT_EQ(cameras.size(), 1u) << "the fixed camera moved";
+  const json stats = read_json(fs::path(o.out_dir) / "dataset_statistics.json");
+  EXPECT_TRUE(stats.contains("spacevla_tabletop_no_anchors"));
+  EXPECT_FALSE(stats.contains("spacevla_tabletop"));  // never mistaken for the anchored dataset's
+  const json manifest = read_json(fs::path(o.out_dir) / "dataset.json");
+  EXPECT_EQ(manifest["name"], "spacevla_tabletop_no_anchors");
+  EXPECT_EQ(manifest["camera_mix"], json({{"static", 2}}));
 }
 
 TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
