@@ -137,6 +137,7 @@ JointVector CartesianController::servo_targets(const JointVector& q) const {
 void CartesianController::reset() {
   for (int i = 0; i < 6; ++i) q_cmd_[i] = std::clamp(d_->qpos[idx_.arm_qpos[i]], q_lo_[i], q_hi_[i]);
   T_world_tcpTarget_ = fk_tcp(q_cmd_);
+  T_world_tcpCommand_ = T_world_tcpTarget_;
   ctrl_prev_ = servo_targets(q_cmd_);
 }
 
@@ -218,6 +219,7 @@ CartesianController::Plan CartesianController::plan(const double* action, std::s
   } else {
     plan.T_world_tcpTarget = T_target;
   }
+  r.T_world_tcpCommand = fk_tcp(q);
   return plan;
 }
 
@@ -245,6 +247,7 @@ StepResult CartesianController::step(const double* action, std::size_t n) {
   }
   ctrl_prev_ = ctrl_new;
   q_cmd_ = q;
+  T_world_tcpCommand_ = plan.result.T_world_tcpCommand;
   return plan.result;
 }
 

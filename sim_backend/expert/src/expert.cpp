@@ -100,7 +100,8 @@ ScriptedExpert::ScriptedExpert(const mjModel* m, const TabletopIndices& idx, con
   if (!p_world_place_.allFinite()) throw std::invalid_argument("ScriptedExpert: non-finite place point");
   if (std::abs(grasp_.T_object_grasp.linear().determinant() - 1.0) > 1e-6)
     throw std::invalid_argument("ScriptedExpert: T_object_grasp is not a rotation");
-  if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2)
+  if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2 ||
+      cfg_.max_tilt_rad <= 0 || cfg_.max_tilt_rad > 0.2)
     throw std::invalid_argument("ScriptedExpert: step limits must be in (0, 0.05] m and (0, 0.2] rad");
   const int c = idx_.object_center_site;
   if (m_->site_bodyid[c] != idx_.object_body)
@@ -190,8 +191,13 @@ Matrix3d ScriptedExpert::grasp_rotation(const Isometry3d& T_world_grasp) const {
 bool ScriptedExpert::executable(const Action& a) const {
   if (!controller_) return true;
   const StepResult r = controller_->preview(a);
-  return !r.clamped && !r.speed_limited && !r.target_reanchored && r.ik_position_error_m <= cfg_.ik_converged_m &&
-         r.ik_rotation_error_rad <= cfg_.ik_converged_rad;
+  if (r.clamped || r.speed_limited || r.target_reanchored) return false;
+  // The commanded tcp motion (FK of the joint command before -> after) must be the action: near a
+  // singularity the damped IK leaves the command a fraction of a millimetre off the target, which is
+  // fine as long as this step does not change that offset.
+  const Isometry3d expected = compose_action(controller_->T_world_tcpCommand(), a);
+  return (expected.translation() - r.T_world_tcpCommand.translation()).norm() <= cfg_.ik_converged_m &&
+         Eigen::AngleAxisd(expected.linear().transpose() * r.T_world_tcpCommand.linear()).angle() <= cfg_.ik_converged_rad;
 }
 
 bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal, double step_m, Action& a) {
@@ -209,9 +215,38 @@ bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal
   Vector3d dp, rpy;
   double step_angle = 0;
   auto propose = [&](double scale) {
-    dp = n > scale * step ? Vector3d(dp_goal * (scale * step / n)) : dp_goal;
-    step_angle = std::clamp(angle, -scale * cfg_.max_rot_rad, scale * cfg_.max_rot_rad);
-    rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+    const double step_s = scale * step, rot_s = scale * cfg_.max_rot_rad;
+    const Vector3d rot_limit = scale * Vector3d(cfg_.max_tilt_rad, cfg_.max_tilt_rad, cfg_.max_rot_rad);
+    if (!cfg_.per_component_limits) {
+      dp = n > step_s ? Vector3d(dp_goal * (step_s / n)) : dp_goal;
+      step_angle = std::clamp(angle, -rot_s, rot_s);
+      rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+    } else {
+      // Straight on along the same line and the same rotation axis, as far as the largest
+      // component allows; that component lands exactly on the limit.
+      int k;
+      const double largest = dp_goal.cwiseAbs().maxCoeff(&k);
+      dp = dp_goal;
+      if (largest > step_s) {
+        dp *= step_s / largest;
+        dp[k] = std::copysign(step_s, dp_goal[k]);
+      }
+      step_angle = angle;
+      rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+      if (rpy.cwiseAbs().cwiseQuotient(rot_limit).maxCoeff() > 1) {
+        // RPY components are the rotation vector's to first order: rescale the angle until the
+        // largest one (relative to its limit) is the limit (three rounds: ~1e-9), then put it there
+        // exactly.
+        step_angle = 1 / err.axis().cwiseAbs().cwiseQuotient(rot_limit).maxCoeff();
+        for (int round = 0; round < 3; ++round) {
+          rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+          step_angle /= rpy.cwiseAbs().cwiseQuotient(rot_limit).maxCoeff();
+        }
+        rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+        rpy.cwiseAbs().cwiseQuotient(rot_limit).maxCoeff(&k);
+        rpy[k] = std::copysign(rot_limit[k], rpy[k]);
+      }
+    }
     for (int i = 0; i < 3; ++i) {
       a[i] = dp[i];
       a[3 + i] = rpy[i];

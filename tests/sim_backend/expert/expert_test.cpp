@@ -3,7 +3,8 @@
 // mjData, no welds) it completes the full pick-and-place task on randomized episodes.
 //
 // SPACEVLA_EXPERT_EPISODES=<n> overrides the number of randomized episodes (default 20); the test
-// asserts a full-task success rate >= 90 %. Debugging: SPACEVLA_EXPERT_ONLY=<i> runs episode i alone (no
+// asserts a full-task success rate >= 90 %. SPACEVLA_EXPERT_FIRST_SEED (default 1000) and
+// SPACEVLA_EXPERT_STEP (max_step_m, default 0.04; collect uses 0.007) pick other episodes and speeds. Debugging: SPACEVLA_EXPERT_ONLY=<i> runs episode i alone (no
 // assertion), SPACEVLA_EXPERT_TRACE=1 prints every step (phase, action, tcp, target, object, contacts).
 #include "spacevla/sim_backend/expert.hpp"
 #include "spacevla/sim_backend/expert_rollout.hpp"
@@ -57,7 +58,9 @@ Outcome run_episode(uint64_t seed, bool keep_actions = false) {
   config.width = config.height = 16;
   const bool trace = std::getenv("SPACEVLA_EXPERT_TRACE") != nullptr;
   Outcome out;
-  out.result = sb::rollout_expert(sim, config, sb::ExpertConfig{}, kMaxSteps, [&](const sb::ExpertStep& s) {
+  sb::ExpertConfig expert;
+  if (const char* step = std::getenv("SPACEVLA_EXPERT_STEP")) expert.max_step_m = std::atof(step);  // e.g. collect's 0.007
+  out.result = sb::rollout_expert(sim, config, expert, kMaxSteps, [&](const sb::ExpertStep& s) {
     if (keep_actions && s.has_action) out.actions.push_back(s.action);
     if (!trace) return;
     const mjModel* m = sim.model();
@@ -168,7 +171,8 @@ TEST(ScriptedExpert, CompletesRandomizedPickAndPlace) {
   const char* only = std::getenv("SPACEVLA_EXPERT_ONLY");  // debugging: run just this episode index
   for (int ep = 0; ep < n; ++ep) {
     if (only && std::atoi(only) != ep) continue;
-    const Outcome o = run_episode(kFirstSeed + ep);
+    const char* first = std::getenv("SPACEVLA_EXPERT_FIRST_SEED");
+    const Outcome o = run_episode((first ? std::strtoull(first, nullptr, 10) : kFirstSeed) + ep);
     const sb::EpisodeInfo& e = o.episode;
     const sb::TaskEvents& ev = o.result.events;
     // Success as collect counts it: the task rules' full task, and the object not pushed before

@@ -97,6 +97,8 @@ struct StepResult {
   double ik_rotation_error_rad = 0.0;
   bool speed_limited = false;              // the joint step was scaled down
   bool target_reanchored = false;          // target was unreachable this step; now FK(q_cmd)
+  // FK of the new joint command: where the step sends the tcp (the servos end the step there).
+  Eigen::Isometry3d T_world_tcpCommand = Eigen::Isometry3d::Identity();
 };
 
 class CartesianController {
@@ -129,6 +131,7 @@ class CartesianController {
   static void validate(const double* action, std::size_t n);
 
   const Eigen::Isometry3d& T_world_tcpTarget() const { return T_world_tcpTarget_; }
+  const Eigen::Isometry3d& T_world_tcpCommand() const { return T_world_tcpCommand_; }  // FK(q_cmd)
   const JointVector& q_cmd() const { return q_cmd_; }
   int substeps() const { return substeps_; }
   const CartesianControllerConfig& config() const { return config_; }
@@ -157,6 +160,7 @@ class CartesianController {
   JointVector q_cmd_{};
   JointVector ctrl_prev_{};
   Eigen::Isometry3d T_world_tcpTarget_ = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_world_tcpCommand_ = Eigen::Isometry3d::Identity();
 };
 
 }  // namespace spacevla::sim_backend

@@ -71,8 +71,9 @@
 // measured pose (before any contact, phases rise .. pregrasp, already beyond resync_free_m /
 // resync_free_rad, since the servos track within ~2 mm there). So call act() exactly once per control
 // step and execute what it returns.
-// Limits: translation norm <= max_step_m (0.04 m, under the controller's 0.05 clamp per component),
-// rotation angle <= max_rot_rad (0.15 rad; each RPY component stays under 0.2 rad).
+// Limits: each translation component <= max_step_m (0.04 m, under the controller's 0.05 clamp per
+// component), each RPY component <= max_rot_rad (0.15 rad, under its 0.25); per_component_limits
+// false: the translation norm and the rotation angle instead.
 // Deterministic: no randomness, the result depends only on the mjData sequence.
 // Not thread-safe; one expert per episode (or reset() between episodes).
 #pragma once
@@ -103,8 +104,17 @@ struct ExpertGrasp {
 ExpertGrasp expert_grasp_for(const mjModel* m, const TabletopIndices& idx, const std::string& affordance);
 
 struct ExpertConfig {
-  double max_step_m = 0.04;        // translation per step (norm)
-  double max_rot_rad = 0.15;       // rotation angle per step
+  double max_step_m = 0.04;        // translation per step (each component; the norm without per_component_limits)
+  double max_rot_rad = 0.15;       // rotation per step (yaw; the angle without per_component_limits)
+  // Roll and pitch per step (with per_component_limits). Tilting the tool (side grasps: down to
+  // horizontal) happens in few episodes; at 0.15 rad those steps were under 1 % of a dataset's and
+  // lay beyond its q01 / q99. Slower, they repeat the limit often enough to become it.
+  double max_tilt_rad = 0.06;
+  // Limits per component, like the controller's clamps: a step goes along the straight line (and the
+  // rotation axis) to its goal until its largest component reaches the limit, which it then equals
+  // exactly. Long moves and large turns thus repeat the limit value, which becomes the training
+  // split's q01 / q99 instead of a tail beyond them that OpenVLA's BOUNDS_Q99 normalisation clips.
+  bool per_component_limits = true;
   double slow_step_m = 0.01;       // near contact (grasp approach, placing)
   double slow_zone_m = 0.03;       // distance to the goal below which slow_step_m applies
   double clearance_m = 0.07;       // safe tcp height above the object's top during transit
@@ -120,17 +130,15 @@ struct ExpertConfig {
   // Side grasps: at the first act(), rehearse the grasp on a copy of mjData with a default
   // CartesianController for several tilt directions and keep the first that works.
   bool rehearse_side_grasps = true;
-  int rehearsal_steps = 120;
+  int rehearsal_steps = 160;
   int close_steps = 5;
   int open_steps = 3;
   int settle_steps = 1;            // steps held at the grasp pose before closing
   // With a controller (ScriptedExpert::set_controller): a step is shrunk until the controller's
-  // preview executes it unclamped, unscaled and with the IK converged within these residuals (a
-  // step's motion then differs from its action by at most twice them: this step's residual and the
-  // previous one's; near the shoulder singularity the damped IK converges slowly, and a tighter bound
-  // would shrink steps to nothing there).
-  double ik_converged_m = 4e-4;
-  double ik_converged_rad = 4e-3;
+  // preview executes it unclamped, at full joint speed, not re-anchored, and with the commanded tcp
+  // motion (FK of the joint command, before -> after) equal to the action within these.
+  double ik_converged_m = 2e-4;
+  double ik_converged_rad = 2e-3;
   int max_shrinks = 8;             // halvings at most (1/256 of the step)
   double reached_m = 1e-4;         // command-space goal tolerance
   double reached_rad = 1e-3;
