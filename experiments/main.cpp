@@ -64,8 +64,9 @@ int main(int argc, char** argv) {
   CLI::App* collect_cmd = app.add_subcommand(
       "collect",
       "expert pick-and-place demonstrations in the paper's layout: episode_XXXX_<time>/ (raw and anchor-marked frames, "
-      "trajectory, anchor annotations, metadata, openvla_train.jsonl), a train/val split by episode and OpenVLA "
-      "dataset_statistics.json; resumes an interrupted run in the same --out");
+      "trajectory, anchor annotations, metadata, openvla_train.jsonl), a train/val split by episode, OpenVLA "
+      "dataset_statistics.json (action and proprio) and dataset.json (manifest, label-vs-motion figures); resumes an "
+      "interrupted run in the same --out, byte for byte");
   collect_cmd->add_option("--out", collect.out_dir, "dataset folder (created; an existing one is resumed)")
       ->capture_default_str();
   collect_cmd->add_option("--episodes", collect.episodes, "number of episodes")->capture_default_str();
@@ -73,13 +74,15 @@ int main(int argc, char** argv) {
   collect_cmd->add_option("--workers", collect.workers, "episodes recorded in parallel (one simulator each)")
       ->capture_default_str();
   collect_cmd->add_option("--size", collect_size, "image width height, pixels")->expected(2)->capture_default_str();
-  collect_cmd->add_option("--camera", collect.camera, "camera: random (static, jitter or orbit per episode), static, jitter, orbit")
+  collect_cmd->add_option("--camera", collect.camera, "camera: random (static, jitter or orbit drawn per episode from its seed, about a third each), static (the "
+                          "paper's fixed workspace camera, the same for every frame of every episode), jitter, orbit")
       ->check(CLI::IsMember({"random", "static", "jitter", "orbit"}))
       ->capture_default_str();
   collect_cmd->add_option("--mode", collect.mode, "mask mode: decal (occlusion-aware), disk, or fixed (the paper's)")
       ->check(CLI::IsMember({"decal", "disk", "fixed"}))
       ->capture_default_str();
-  collect_cmd->add_flag("--no-anchors", no_anchors, "the no-anchor baseline: unmarked frames and its instruction");
+  collect_cmd->add_flag("--no-anchors", no_anchors, "the no-anchor baseline: unmarked frames, its instruction, its own statistics key "
+                        "(<name>_no_anchors); no anchor server or client");
   collect_cmd->add_option("--train-fraction", collect.train_fraction, "episodes in the training split (0.6: 120 of 200)")
       ->capture_default_str();
   collect_cmd->add_option("--max-steps", collect.max_steps, "control steps per episode (10 Hz)")->capture_default_str();

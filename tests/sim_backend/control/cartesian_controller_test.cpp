@@ -360,3 +360,27 @@ TEST(CartesianController, TcpEndsEveryStepOnTheCommandedTarget) {
   EXPECT_LT(with.second, 5e-3);
   EXPECT_GT(without.first, 2 * with.first);  // the feed-forward is what makes the difference
 }
+
+// preview() says what step() will do, without doing it: same clamping, IK residual, speed limit,
+// re-anchoring and commanded pose; mjData and the controller's state untouched.
+TEST(CartesianController, PreviewPredictsTheStepWithoutTakingIt) {
+  HomeRig rig;
+  for (const sb::Action& a : {sb::Action{0.01, -0.02, 0.005, 0, 0, 0.1, 1}, sb::Action{0.2, 0, 0, 0, 0, 0, 1},
+                              sb::Action{0, 0, 0, 0.24, 0.24, 0.24, 0}}) {
+    const std::vector<mjtNum> qpos_before(rig.ur3.data()->qpos, rig.ur3.data()->qpos + rig.ur3.model()->nq);
+    const double time_before = rig.ur3.data()->time;
+    const Eigen::Isometry3d target_before = rig.ctrl->T_world_tcpTarget();
+    const sb::StepResult predicted = rig.ctrl->preview(a);
+    EXPECT_EQ(rig.ur3.data()->time, time_before);
+    EXPECT_TRUE(std::equal(qpos_before.begin(), qpos_before.end(), rig.ur3.data()->qpos));
+    EXPECT_TRUE(rig.ctrl->T_world_tcpTarget().isApprox(target_before, 0.0));
+    const sb::StepResult taken = rig.ctrl->step(a);
+    EXPECT_EQ(predicted.clamped, taken.clamped);
+    EXPECT_EQ(predicted.speed_limited, taken.speed_limited);
+    EXPECT_EQ(predicted.target_reanchored, taken.target_reanchored);
+    EXPECT_EQ(predicted.ik_position_error_m, taken.ik_position_error_m);
+    EXPECT_TRUE(predicted.T_world_tcpCommand.isApprox(taken.T_world_tcpCommand, 0.0));
+    EXPECT_TRUE(rig.ctrl->T_world_tcpCommand().isApprox(taken.T_world_tcpCommand, 0.0));
+  }
+  EXPECT_THROW(rig.ctrl->preview(sb::Action{std::nan(""), 0, 0, 0, 0, 0, 1}), std::invalid_argument);
+}
