@@ -100,7 +100,8 @@ ScriptedExpert::ScriptedExpert(const mjModel* m, const TabletopIndices& idx, con
   if (!p_world_place_.allFinite()) throw std::invalid_argument("ScriptedExpert: non-finite place point");
   if (std::abs(grasp_.T_object_grasp.linear().determinant() - 1.0) > 1e-6)
     throw std::invalid_argument("ScriptedExpert: T_object_grasp is not a rotation");
-  if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2)
+  if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2 ||
+      cfg_.max_tilt_rad <= 0 || cfg_.max_tilt_rad > 0.2)
     throw std::invalid_argument("ScriptedExpert: step limits must be in (0, 0.05] m and (0, 0.2] rad");
   const int c = idx_.object_center_site;
   if (m_->site_bodyid[c] != idx_.object_body)
@@ -187,20 +188,77 @@ Matrix3d ScriptedExpert::grasp_rotation(const Isometry3d& T_world_grasp) const {
   return R;
 }
 
+bool ScriptedExpert::executable(const Action& a) const {
+  if (!controller_) return true;
+  const StepResult r = controller_->preview(a);
+  if (r.clamped || r.speed_limited || r.target_reanchored) return false;
+  // The commanded tcp motion (FK of the joint command before -> after) must be the action: near a
+  // singularity the damped IK leaves the command a fraction of a millimetre off the target, which is
+  // fine as long as this step does not change that offset.
+  const Isometry3d expected = compose_action(controller_->T_world_tcpCommand(), a);
+  return (expected.translation() - r.T_world_tcpCommand.translation()).norm() <= cfg_.ik_converged_m &&
+         Eigen::AngleAxisd(expected.linear().transpose() * r.T_world_tcpCommand.linear()).angle() <= cfg_.ik_converged_rad;
+}
+
 bool ScriptedExpert::move_towards(const Vector3d& p_goal, const Matrix3d& R_goal, double step_m, Action& a) {
-  Vector3d dp = p_goal - T_world_tcpCmd_.translation();
-  const double n = dp.norm();
+  Vector3d dp_goal = p_goal - T_world_tcpCmd_.translation();
+  const double n = dp_goal.norm();
   const double step = std::min(step_m, cfg_.max_step_m);
-  if (n > step) dp *= step / n;
   Eigen::AngleAxisd err(R_goal * T_world_tcpCmd_.linear().transpose());
   double angle = err.angle();
   if (angle > kPi) angle -= 2 * kPi;
-  const double step_angle = std::clamp(angle, -cfg_.max_rot_rad, cfg_.max_rot_rad);
-  const Vector3d rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
-  for (int i = 0; i < 3; ++i) {
-    a[i] = dp[i];
-    a[3 + i] = rpy[i];
+  // The step towards the goal, shrunk (halved, up to max_shrinks times) until the controller executes
+  // it exactly within this control step: the recorded action is then the motion that follows. If no
+  // fraction of it is executable (the goal lies past a joint limit or the workspace edge, so that even
+  // a sliver re-anchors), the full step is sent: the controller then moves as far as it can (and
+  // says so, StepResult::target_reanchored), which is how such a goal is still approached.
+  Vector3d dp, rpy;
+  double step_angle = 0;
+  auto propose = [&](double scale) {
+    const double step_s = scale * step, rot_s = scale * cfg_.max_rot_rad;
+    const Vector3d rot_limit = scale * Vector3d(cfg_.max_tilt_rad, cfg_.max_tilt_rad, cfg_.max_rot_rad);
+    if (!cfg_.per_component_limits) {
+      dp = n > step_s ? Vector3d(dp_goal * (step_s / n)) : dp_goal;
+      step_angle = std::clamp(angle, -rot_s, rot_s);
+      rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+    } else {
+      // Straight on along the same line and the same rotation axis, as far as the largest
+      // component allows; that component lands exactly on the limit.
+      int k;
+      const double largest = dp_goal.cwiseAbs().maxCoeff(&k);
+      dp = dp_goal;
+      if (largest > step_s) {
+        dp *= step_s / largest;
+        dp[k] = std::copysign(step_s, dp_goal[k]);
+      }
+      step_angle = angle;
+      rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+      if (rpy.cwiseAbs().cwiseQuotient(rot_limit).maxCoeff() > 1) {
+        // RPY components are the rotation vector's to first order: rescale the angle until the
+        // largest one (relative to its limit) is the limit (three rounds: ~1e-9), then put it there
+        // exactly.
+        step_angle = 1 / err.axis().cwiseAbs().cwiseQuotient(rot_limit).maxCoeff();
+        for (int round = 0; round < 3; ++round) {
+          rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+          step_angle /= rpy.cwiseAbs().cwiseQuotient(rot_limit).maxCoeff();
+        }
+        rpy = rpy_of(Eigen::AngleAxisd(step_angle, err.axis()).toRotationMatrix());
+        rpy.cwiseAbs().cwiseQuotient(rot_limit).maxCoeff(&k);
+        rpy[k] = std::copysign(rot_limit[k], rpy[k]);
+      }
+    }
+    for (int i = 0; i < 3; ++i) {
+      a[i] = dp[i];
+      a[3 + i] = rpy[i];
+    }
+  };
+  bool found = false;
+  double scale = 1;
+  for (int shrink = 0; shrink <= cfg_.max_shrinks && !found; ++shrink, scale *= 0.5) {
+    propose(scale);
+    found = executable(a);
   }
+  if (!found) propose(1.0);
   T_world_tcpCmd_.translation() += dp;
   T_world_tcpCmd_.linear() = rot_of_rpy(rpy) * T_world_tcpCmd_.linear();
   return n - dp.norm() <= cfg_.reached_m && std::abs(angle - step_angle) <= cfg_.reached_rad;
@@ -228,6 +286,7 @@ void ScriptedExpert::plan_side_tilt(const mjData* d) {
     ScriptedExpert sim(*this);
     sim.rehearsal_ = true;
     sim.cfg_.side_tilt_rad = deg * kPi / 180;
+    sim.controller_ = controller_ ? &ctrl : nullptr;  // rehearse as the episode will run
     sim.reset();
     const double rest_z = object_pose(d).translation().z();
     int bad = 0;
