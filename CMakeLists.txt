@@ -35,6 +35,7 @@ add_subdirectory(projection)
 add_subdirectory(anchor_server)
 add_subdirectory(sim_backend)
 add_subdirectory(experiments)
+add_subdirectory(xr_client)
 
 if(SPACEVLA_BUILD_TESTS)
   enable_testing()
