@@ -1,0 +1,543 @@
+#include "spacevla/xr_client/app.hpp"
+
+#include <openxr/openxr.h>
+#include <openxr/openxr_reflection.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <sstream>
+#include <thread>
+
+#include "spacevla/xr_client/selection.hpp"
+
+namespace spacevla::xr_client {
+
+std::string xr_result_name(int result) {
+  switch (static_cast<XrResult>(result)) {
+#define SPACEVLA_XR_RESULT_CASE(name, value) \
+  case name: return #name;
+    XR_LIST_ENUM_XrResult(SPACEVLA_XR_RESULT_CASE)
+#undef SPACEVLA_XR_RESULT_CASE
+    default: return "XrResult " + std::to_string(result);
+  }
+}
+
+namespace {
+
+const char* state_name(XrSessionState s) {
+  switch (s) {
+#define SPACEVLA_XR_STATE_CASE(name, value) \
+  case name: return #name;
+    XR_LIST_ENUM_XrSessionState(SPACEVLA_XR_STATE_CASE)
+#undef SPACEVLA_XR_STATE_CASE
+    default: return "XR_SESSION_STATE_?";
+  }
+}
+
+// A failed OpenXR call that ends the run with `exit_code`.
+struct XrFailure {
+  int exit_code;
+  std::string message;
+};
+
+void check(XrResult r, const char* call) {
+  if (XR_FAILED(r)) throw XrFailure{kExitXrError, std::string(call) + " failed: " + xr_result_name(r)};
+}
+
+std::string fmt3(const Eigen::Vector3d& v) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "(%.4f, %.4f, %.4f)", v.x(), v.y(), v.z());
+  return buf;
+}
+
+const char* kind_name(v1::AnchorKind k) { return k == v1::GRASP ? "grasp" : k == v1::PLACE ? "place" : "?"; }
+
+constexpr const char* kRuntimeHint =
+    "install an OpenXR runtime (Monado, SteamVR) and make it the active one, or point the loader at a runtime "
+    "manifest: XR_RUNTIME_JSON=<build>/xr_client/sim_headset/sim_headset.json for the simulated headset";
+
+}  // namespace
+
+// Everything OpenXR the app holds, destroyed child-first.
+struct XrClientApp::Xr {
+  XrInstance instance = XR_NULL_HANDLE;
+  XrSystemId system = XR_NULL_SYSTEM_ID;
+  XrSession session = XR_NULL_HANDLE;
+  XrSpace stage = XR_NULL_HANDLE;
+  XrSpace aim_space = XR_NULL_HANDLE;
+  XrActionSet action_set = XR_NULL_HANDLE;
+  XrAction aim = XR_NULL_HANDLE, select = XR_NULL_HANDLE, undo = XR_NULL_HANDLE, haptic = XR_NULL_HANDLE;
+  XrPath right_hand = XR_NULL_PATH;
+  XrSessionState state = XR_SESSION_STATE_UNKNOWN;
+  bool running = false;
+  bool exit_requested = false;
+  bool done = false;
+
+  // Per-frame memory, kept between frames.
+  bool tracked = true;
+  bool tracking_reported = false;
+  bool server_up = true;
+  std::optional<RayHit> hit;
+  Eigen::Vector3d origin_world{0, 0, 0}, direction_world{0, 0, 0};
+  std::unique_ptr<Selection> selection;
+  std::set<std::string> own_ids;
+
+  ~Xr() {
+    if (aim_space) xrDestroySpace(aim_space);
+    if (stage) xrDestroySpace(stage);
+    if (session) xrDestroySession(session);
+    if (action_set) xrDestroyActionSet(action_set);  // destroys its actions
+    if (instance) xrDestroyInstance(instance);
+  }
+
+  XrPath path(const char* s) const {
+    XrPath p = XR_NULL_PATH;
+    check(xrStringToPath(instance, s, &p), "xrStringToPath");
+    return p;
+  }
+};
+
+XrClientApp::XrClientApp(AppOptions options, std::ostream& out, std::ostream& err)
+    : options_(std::move(options)), out_(out), err_(err), link_(std::make_unique<AnchorLink>(options_.link)) {}
+
+XrClientApp::~XrClientApp() = default;
+
+void XrClientApp::say(const std::string& message, Level level) {
+  result_.messages.push_back(message);
+  if (level == Level::kError) {
+    err_ << "xr_client: " << message << std::endl;
+  } else if (level == Level::kNotice || !options_.quiet) {
+    out_ << "xr_client: " << message << std::endl;
+  }
+}
+
+RunResult XrClientApp::run() {
+  result_ = RunResult{};
+  xr_ = std::make_unique<Xr>();
+  xr_->selection = std::make_unique<Selection>(options_.support_objects);
+  Xr& x = *xr_;
+  try {
+    // ---- the anchor server: a refused scene is fatal, an absent server is not (we retry per frame).
+    const grpc::Status scene = link_->check_scene();
+    if (!scene.ok() && !is_transport_failure(scene)) {
+      throw XrFailure{kExitSceneRefused, "the anchor server at " + options_.link.address + " refused scene '" +
+                                             options_.link.scene_id + "': " + status_code_name(scene.error_code()) +
+                                             ": " + scene.error_message()};
+    }
+    if (!scene.ok()) {
+      x.server_up = false;
+      say("anchor server at " + options_.link.address + " unavailable (" + status_code_name(scene.error_code()) +
+          "); retrying every frame");
+    }
+    link_->start_watch();
+
+    // ---- instance: XR_MND_headless when the runtime offers it.
+    uint32_t count = 0;
+    XrResult r = xrEnumerateInstanceExtensionProperties(nullptr, 0, &count, nullptr);
+    std::vector<XrExtensionProperties> exts;
+    if (XR_SUCCEEDED(r)) {
+      exts.resize(count, XrExtensionProperties{XR_TYPE_EXTENSION_PROPERTIES});
+      r = xrEnumerateInstanceExtensionProperties(nullptr, count, &count, exts.data());
+    }
+    if (XR_FAILED(r)) {
+      const char* json = std::getenv("XR_RUNTIME_JSON");
+      throw XrFailure{kExitNoRuntime, "no OpenXR runtime could be loaded (" + xr_result_name(r) + ")" +
+                                          (json ? std::string(" from XR_RUNTIME_JSON=") + json : std::string()) +
+                                          ": " + kRuntimeHint};
+    }
+    bool headless = false, opengl = false;
+    for (const auto& e : exts) {
+      headless |= std::strcmp(e.extensionName, XR_MND_HEADLESS_EXTENSION_NAME) == 0;
+      opengl |= std::strcmp(e.extensionName, "XR_KHR_opengl_enable") == 0;
+    }
+    if (!headless) {
+      throw XrFailure{kExitNoHeadless,
+                      std::string("the runtime offers no XR_MND_headless") +
+                          (opengl ? " (it offers XR_KHR_opengl_enable, but this build has no graphics session path)"
+                                  : " and no XR_KHR_opengl_enable") +
+                          "; run against a runtime with XR_MND_headless, e.g. the simulated headset"};
+    }
+    const char* enabled[] = {XR_MND_HEADLESS_EXTENSION_NAME};
+    XrInstanceCreateInfo ici{XR_TYPE_INSTANCE_CREATE_INFO};
+    std::snprintf(ici.applicationInfo.applicationName, sizeof ici.applicationInfo.applicationName, "spacevla_xr_client");
+    ici.applicationInfo.applicationVersion = 1;
+    std::snprintf(ici.applicationInfo.engineName, sizeof ici.applicationInfo.engineName, "spacevla");
+    ici.applicationInfo.apiVersion = XR_MAKE_VERSION(1, 0, 0);
+    ici.enabledExtensionCount = 1;
+    ici.enabledExtensionNames = enabled;
+    r = xrCreateInstance(&ici, &x.instance);
+    if (XR_FAILED(r)) {
+      x.instance = XR_NULL_HANDLE;
+      throw XrFailure{kExitNoRuntime, "xrCreateInstance failed (" + xr_result_name(r) +
+                                          "): the runtime could not start (its own message, if any, is above); " +
+                                          kRuntimeHint};
+    }
+    XrInstanceProperties ip{XR_TYPE_INSTANCE_PROPERTIES};
+    check(xrGetInstanceProperties(x.instance, &ip), "xrGetInstanceProperties");
+    say(std::string("runtime: ") + ip.runtimeName + " " + std::to_string(XR_VERSION_MAJOR(ip.runtimeVersion)) + "." +
+        std::to_string(XR_VERSION_MINOR(ip.runtimeVersion)) + "." + std::to_string(XR_VERSION_PATCH(ip.runtimeVersion)) +
+        " (XR_MND_headless)");
+
+    XrSystemGetInfo sgi{XR_TYPE_SYSTEM_GET_INFO};
+    sgi.formFactor = XR_FORM_FACTOR_HEAD_MOUNTED_DISPLAY;
+    for (int attempt = 1;; ++attempt) {
+      r = xrGetSystem(x.instance, &sgi, &x.system);
+      if (r != XR_ERROR_FORM_FACTOR_UNAVAILABLE || attempt >= options_.session_attempts) break;
+      say("no headset connected yet (XR_ERROR_FORM_FACTOR_UNAVAILABLE); retrying");
+      std::this_thread::sleep_for(options_.retry_delay);
+    }
+    check(r, "xrGetSystem");
+
+    // ---- actions: right-hand aim pose, select, undo, haptic.
+    x.right_hand = x.path("/user/hand/right");
+    XrActionSetCreateInfo asci{XR_TYPE_ACTION_SET_CREATE_INFO};
+    std::snprintf(asci.actionSetName, sizeof asci.actionSetName, "spacevla_selection");
+    std::snprintf(asci.localizedActionSetName, sizeof asci.localizedActionSetName, "SpaceVLA anchor selection");
+    check(xrCreateActionSet(x.instance, &asci, &x.action_set), "xrCreateActionSet");
+    auto make_action = [&](const char* name, const char* localized, XrActionType type) {
+      XrActionCreateInfo aci{XR_TYPE_ACTION_CREATE_INFO};
+      std::snprintf(aci.actionName, sizeof aci.actionName, "%s", name);
+      std::snprintf(aci.localizedActionName, sizeof aci.localizedActionName, "%s", localized);
+      aci.actionType = type;
+      aci.countSubactionPaths = 1;
+      aci.subactionPaths = &x.right_hand;
+      XrAction a = XR_NULL_HANDLE;
+      check(xrCreateAction(x.action_set, &aci, &a), "xrCreateAction");
+      return a;
+    };
+    x.aim = make_action("aim_pose", "Aim pose", XR_ACTION_TYPE_POSE_INPUT);
+    x.select = make_action("select", "Select anchor", XR_ACTION_TYPE_BOOLEAN_INPUT);
+    x.undo = make_action("undo", "Undo last anchor", XR_ACTION_TYPE_BOOLEAN_INPUT);
+    x.haptic = make_action("haptic", "Haptic cue", XR_ACTION_TYPE_VIBRATION_OUTPUT);
+
+    struct Profile {
+      const char* path;
+      const char* select;
+      const char* undo;
+    };
+    const Profile profiles[] = {
+        {"/interaction_profiles/khr/simple_controller", "/user/hand/right/input/select/click",
+         "/user/hand/right/input/menu/click"},
+        {"/interaction_profiles/oculus/touch_controller", "/user/hand/right/input/trigger/value",
+         "/user/hand/right/input/b/click"},
+        {"/interaction_profiles/valve/index_controller", "/user/hand/right/input/trigger/click",
+         "/user/hand/right/input/b/click"},
+        {"/interaction_profiles/htc/vive_controller", "/user/hand/right/input/trigger/click",
+         "/user/hand/right/input/menu/click"},
+    };
+    for (const Profile& p : profiles) {
+      const XrActionSuggestedBinding bindings[] = {
+          {x.aim, x.path("/user/hand/right/input/aim/pose")},
+          {x.select, x.path(p.select)},
+          {x.undo, x.path(p.undo)},
+          {x.haptic, x.path("/user/hand/right/output/haptic")},
+      };
+      XrInteractionProfileSuggestedBinding sb{XR_TYPE_INTERACTION_PROFILE_SUGGESTED_BINDING};
+      sb.interactionProfile = x.path(p.path);
+      sb.countSuggestedBindings = 4;
+      sb.suggestedBindings = bindings;
+      r = xrSuggestInteractionProfileBindings(x.instance, &sb);
+      // A runtime that does not know a profile refuses it; the others still apply.
+      if (XR_FAILED(r)) say(std::string("runtime refused bindings for ") + p.path + ": " + xr_result_name(r));
+    }
+
+    // ---- session, retried: a runtime may fail to create one (compositor not up yet, device busy).
+    XrSessionCreateInfo sci{XR_TYPE_SESSION_CREATE_INFO};  // no graphics binding: XR_MND_headless
+    sci.systemId = x.system;
+    for (int attempt = 1;; ++attempt) {
+      result_.session_attempts = attempt;
+      r = xrCreateSession(x.instance, &sci, &x.session);
+      if (XR_SUCCEEDED(r)) break;
+      x.session = XR_NULL_HANDLE;
+      if (attempt >= options_.session_attempts) {
+        throw XrFailure{kExitSessionFailed, "xrCreateSession failed " + std::to_string(attempt) + " times (last: " +
+                                                xr_result_name(r) + "); giving up"};
+      }
+      say("xrCreateSession failed (" + xr_result_name(r) + "), attempt " + std::to_string(attempt) + " of " +
+              std::to_string(options_.session_attempts) + "; retrying in " +
+              std::to_string(options_.retry_delay.count()) + " ms",
+          Level::kError);
+      std::this_thread::sleep_for(options_.retry_delay);
+    }
+
+    uint32_t nspaces = 0;
+    check(xrEnumerateReferenceSpaces(x.session, 0, &nspaces, nullptr), "xrEnumerateReferenceSpaces");
+    std::vector<XrReferenceSpaceType> spaces(nspaces);
+    check(xrEnumerateReferenceSpaces(x.session, nspaces, &nspaces, spaces.data()), "xrEnumerateReferenceSpaces");
+    XrReferenceSpaceCreateInfo rsci{XR_TYPE_REFERENCE_SPACE_CREATE_INFO};
+    rsci.referenceSpaceType = XR_REFERENCE_SPACE_TYPE_STAGE;
+    if (std::find(spaces.begin(), spaces.end(), XR_REFERENCE_SPACE_TYPE_STAGE) == spaces.end()) {
+      say("the runtime has no STAGE space; using LOCAL (calibrate T_world_stage against it)", Level::kNotice);
+      rsci.referenceSpaceType = XR_REFERENCE_SPACE_TYPE_LOCAL;
+    }
+    rsci.poseInReferenceSpace.orientation.w = 1.0f;
+    check(xrCreateReferenceSpace(x.session, &rsci, &x.stage), "xrCreateReferenceSpace");
+    XrActionSpaceCreateInfo aspci{XR_TYPE_ACTION_SPACE_CREATE_INFO};
+    aspci.action = x.aim;
+    aspci.subactionPath = x.right_hand;
+    aspci.poseInActionSpace.orientation.w = 1.0f;
+    check(xrCreateActionSpace(x.session, &aspci, &x.aim_space), "xrCreateActionSpace");
+    XrSessionActionSetsAttachInfo attach{XR_TYPE_SESSION_ACTION_SETS_ATTACH_INFO};
+    attach.countActionSets = 1;
+    attach.actionSets = &x.action_set;
+    check(xrAttachSessionActionSets(x.session, &attach), "xrAttachSessionActionSets");
+
+    // ---- the loop: events, then a frame whenever the session runs.
+    while (!x.done) {
+      const bool had_event = poll_events();
+      if (x.done) break;
+      if (!x.running) {
+        // Not running (IDLE / READY pending): wait for the runtime's next event.
+        if (!had_event) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        continue;
+      }
+      frame();
+      if (options_.max_frames > 0 && result_.frames >= options_.max_frames && !x.exit_requested) {
+        x.exit_requested = true;
+        check(xrRequestExitSession(x.session), "xrRequestExitSession");
+      }
+    }
+    say("session ended after " + std::to_string(result_.frames) + " frames; " +
+        std::to_string(x.selection->made().size()) + " anchors placed");
+  } catch (const XrFailure& f) {
+    result_.exit_code = f.exit_code;
+    say(f.message, Level::kError);
+  }
+  result_.anchors = x.selection->made();
+  xr_.reset();  // destroys spaces, session, instance before the link goes
+  return result_;
+}
+
+// Drains the event queue; true when there was at least one event.
+bool XrClientApp::poll_events() {
+  Xr& x = *xr_;
+  bool any = false;
+  while (true) {
+    XrEventDataBuffer ev{XR_TYPE_EVENT_DATA_BUFFER};
+    const XrResult r = xrPollEvent(x.instance, &ev);
+    if (r == XR_EVENT_UNAVAILABLE) break;
+    check(r, "xrPollEvent");
+    any = true;
+    switch (ev.type) {
+      case XR_TYPE_EVENT_DATA_SESSION_STATE_CHANGED: {
+        const auto& e = reinterpret_cast<const XrEventDataSessionStateChanged&>(ev);
+        x.state = e.state;
+        say(std::string("session state ") + state_name(e.state));
+        if (e.state == XR_SESSION_STATE_READY) {
+          XrSessionBeginInfo bi{XR_TYPE_SESSION_BEGIN_INFO};
+          bi.primaryViewConfigurationType = XR_VIEW_CONFIGURATION_TYPE_PRIMARY_STEREO;
+          check(xrBeginSession(x.session, &bi), "xrBeginSession");
+          x.running = true;
+        } else if (e.state == XR_SESSION_STATE_STOPPING) {
+          check(xrEndSession(x.session), "xrEndSession");
+          x.running = false;
+        } else if (e.state == XR_SESSION_STATE_EXITING || e.state == XR_SESSION_STATE_LOSS_PENDING) {
+          x.done = true;
+        }
+        break;
+      }
+      case XR_TYPE_EVENT_DATA_INSTANCE_LOSS_PENDING:
+        say("the runtime is going away (instance loss pending); ending", Level::kError);
+        x.done = true;
+        break;
+      case XR_TYPE_EVENT_DATA_INTERACTION_PROFILE_CHANGED: {
+        XrInteractionProfileState ps{XR_TYPE_INTERACTION_PROFILE_STATE};
+        check(xrGetCurrentInteractionProfile(x.session, x.right_hand, &ps), "xrGetCurrentInteractionProfile");
+        std::string name = "none";
+        if (ps.interactionProfile != XR_NULL_PATH) {
+          char buf[XR_MAX_PATH_LENGTH];
+          uint32_t n = 0;
+          check(xrPathToString(x.instance, ps.interactionProfile, sizeof buf, &n, buf), "xrPathToString");
+          name = buf;
+        }
+        say("right hand interaction profile: " + name);
+        break;
+      }
+      default: break;
+    }
+  }
+  return any;
+}
+
+void XrClientApp::frame() {
+  Xr& x = *xr_;
+  XrFrameWaitInfo wi{XR_TYPE_FRAME_WAIT_INFO};
+  XrFrameState fs{XR_TYPE_FRAME_STATE};
+  check(xrWaitFrame(x.session, &wi, &fs), "xrWaitFrame");
+  XrFrameBeginInfo bi{XR_TYPE_FRAME_BEGIN_INFO};
+  check(xrBeginFrame(x.session, &bi), "xrBeginFrame");
+  FrameReport report;
+  report.frame = result_.frames;
+  report.display_time_ns = fs.predictedDisplayTime;
+  report.focused = x.state == XR_SESSION_STATE_FOCUSED;
+  if (report.focused) interact(fs.predictedDisplayTime, &report);
+  report_watch_changes();
+  XrFrameEndInfo ei{XR_TYPE_FRAME_END_INFO};
+  ei.displayTime = fs.predictedDisplayTime;
+  ei.environmentBlendMode = XR_ENVIRONMENT_BLEND_MODE_OPAQUE;
+  ei.layerCount = 0;  // headless: nothing to compose
+  check(xrEndFrame(x.session, &ei), "xrEndFrame");
+  ++result_.frames;
+  report.tracked = x.tracked;
+  report.server_available = x.server_up;
+  report.hit = x.hit;
+  if (on_frame) on_frame(report);
+}
+
+void XrClientApp::pulse(double amplitude, int64_t duration_ns) {
+  Xr& x = *xr_;
+  XrHapticVibration v{XR_TYPE_HAPTIC_VIBRATION};
+  v.amplitude = static_cast<float>(amplitude);
+  v.duration = duration_ns;
+  v.frequency = XR_FREQUENCY_UNSPECIFIED;
+  XrHapticActionInfo hi{XR_TYPE_HAPTIC_ACTION_INFO};
+  hi.action = x.haptic;
+  hi.subactionPath = x.right_hand;
+  const XrResult r = xrApplyHapticFeedback(x.session, &hi, reinterpret_cast<const XrHapticBaseHeader*>(&v));
+  check(r, "xrApplyHapticFeedback");
+  if (r == XR_SUCCESS) ++result_.haptic_pulses;
+}
+
+void XrClientApp::interact(int64_t display_time, FrameReport* report) {
+  Xr& x = *xr_;
+  XrActiveActionSet active{x.action_set, XR_NULL_PATH};
+  XrActionsSyncInfo si{XR_TYPE_ACTIONS_SYNC_INFO};
+  si.countActiveActionSets = 1;
+  si.activeActionSets = &active;
+  const XrResult synced = xrSyncActions(x.session, &si);
+  check(synced, "xrSyncActions");
+  // The runtime took focus away before we saw the state change (it is in the event queue): no input.
+  if (synced == XR_SESSION_NOT_FOCUSED) return;
+
+  const auto t_start = std::chrono::steady_clock::now();
+  XrSpaceLocation loc{XR_TYPE_SPACE_LOCATION};
+  check(xrLocateSpace(x.aim_space, x.stage, display_time, &loc), "xrLocateSpace");
+  const XrSpaceLocationFlags need = XR_SPACE_LOCATION_POSITION_VALID_BIT | XR_SPACE_LOCATION_ORIENTATION_VALID_BIT;
+  const bool tracked = (loc.locationFlags & need) == need;
+  if (!tracked) {
+    if (x.tracked) {
+      char flags[32];
+      std::snprintf(flags, sizeof flags, "0x%llx", static_cast<unsigned long long>(loc.locationFlags));
+      say(std::string("controller tracking lost (aim pose flags ") + flags +
+          "): pointing paused until it comes back", Level::kError);
+    }
+    x.tracked = false;
+    x.hit.reset();
+    x.selection->update_hover(std::nullopt);
+  } else {
+    if (!x.tracked) say("controller tracking back", Level::kNotice);
+    x.tracked = true;
+    const XrPosef& p = loc.pose;
+    const Eigen::Quaterniond q_stage_aim(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z);
+    const Eigen::Vector3d origin_stage(p.position.x, p.position.y, p.position.z);
+    // The aim pose points along its -z axis (OpenXR's aim pose convention).
+    const Eigen::Vector3d dir_stage = q_stage_aim.normalized() * Eigen::Vector3d(0, 0, -1);
+    x.origin_world = options_.T_world_stage * origin_stage;
+    x.direction_world = options_.T_world_stage.linear() * dir_stage;
+    std::optional<RayHit> hit;
+    const grpc::Status s = link_->raycast(x.origin_world, x.direction_world, &hit);
+    report->raycast_done = true;
+    report->locate_raycast_us =
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
+    if (!s.ok()) {
+      if (x.server_up) {
+        say("anchor server at " + options_.link.address + " unavailable (" + status_code_name(s.error_code()) + ": " +
+                s.error_message() + "); retrying every frame, selects are refused meanwhile",
+            Level::kError);
+      }
+      x.server_up = false;
+      x.hit.reset();
+    } else {
+      if (!x.server_up) say("anchor server at " + options_.link.address + " is back", Level::kNotice);
+      x.server_up = true;
+      x.hit = hit;
+      if (x.selection->update_hover(hit)) {
+        say("ray on '" + hit->object_id + "' at world " + fmt3(hit->p_world));
+        pulse(0.3, 20'000'000);
+      }
+    }
+  }
+  report->origin_world = x.origin_world;
+  report->direction_world = x.direction_world;
+
+  auto pressed = [&](XrAction action) {
+    XrActionStateGetInfo gi{XR_TYPE_ACTION_STATE_GET_INFO};
+    gi.action = action;
+    gi.subactionPath = x.right_hand;
+    XrActionStateBoolean st{XR_TYPE_ACTION_STATE_BOOLEAN};
+    check(xrGetActionStateBoolean(x.session, &gi, &st), "xrGetActionStateBoolean");
+    return st.isActive && st.changedSinceLastSync && st.currentState;
+  };
+
+  if (pressed(x.select)) {
+    if (!x.tracked) {
+      say("select ignored: the controller is not tracked", Level::kError);
+    } else if (!x.server_up) {
+      say("select ignored: the anchor server is unavailable (reconnecting)", Level::kError);
+    } else {
+      const Selection::Decision d = x.selection->on_select(x.hit);
+      if (!d.create) {
+        say("select: " + d.message, Level::kError);
+      } else {
+        v1::Anchor anchor;
+        const grpc::Status s = link_->create_anchor(d.kind, x.origin_world, x.direction_world, options_.radius_m,
+                                                    options_.author, &anchor);
+        if (s.ok()) {
+          x.selection->made(anchor);
+          x.own_ids.insert(anchor.anchor_id());
+          const auto& t = anchor.t_parent_anchor().translation();
+          say(std::string(kind_name(d.kind)) + " anchor " + anchor.anchor_id() + " on '" + anchor.parent_object_id() +
+                  "' at " + fmt3({t.x(), t.y(), t.z()}) + " in its frame",
+              Level::kNotice);
+          pulse(0.8, 60'000'000);
+        } else {
+          if (is_transport_failure(s)) x.server_up = false;
+          say("CreateAnchor failed (" + status_code_name(s.error_code()) + ": " + s.error_message() +
+                  "); select again",
+              Level::kError);
+        }
+      }
+    }
+  }
+  if (pressed(x.undo)) {
+    const v1::Anchor* last = x.selection->undo_target();
+    if (!last) {
+      say("undo: no anchor to remove", Level::kError);
+    } else {
+      const std::string id = last->anchor_id();
+      const std::string kind = kind_name(last->kind());
+      const grpc::Status s = link_->delete_anchor(id);
+      if (s.ok() || s.error_code() == grpc::NOT_FOUND) {
+        x.selection->undone();
+        say("undo: removed the " + kind + " anchor " + id, Level::kNotice);
+      } else {
+        if (is_transport_failure(s)) x.server_up = false;
+        say("undo failed (" + status_code_name(s.error_code()) + ": " + s.error_message() + "); the " + kind +
+                " anchor stays, undo again",
+            Level::kError);
+      }
+    }
+  }
+}
+
+void XrClientApp::report_watch_changes() {
+  Xr& x = *xr_;
+  for (const WatchedChange& c : link_->take_changes()) {
+    if (x.own_ids.count(c.anchor.anchor_id())) continue;  // ours: already said
+    switch (c.type) {
+      case WatchedChange::kAppeared:
+        say(std::string("anchor ") + c.anchor.anchor_id() + " (" + kind_name(c.anchor.kind()) + " on '" +
+            (c.anchor.parent_object_id().empty() ? "world" : c.anchor.parent_object_id()) + "', by " +
+            c.anchor.author() + ") shown at world " + fmt3({c.anchor.p_world().x(), c.anchor.p_world().y(),
+                                                             c.anchor.p_world().z()}),
+            Level::kNotice);
+        break;
+      case WatchedChange::kRemoved: say("anchor " + c.anchor.anchor_id() + " removed", Level::kNotice); break;
+      case WatchedChange::kChanged: say("anchor " + c.anchor.anchor_id() + " changed"); break;
+      case WatchedChange::kStage: say("scene stage changed"); break;
+    }
+  }
+}
+
+}  // namespace spacevla::xr_client

@@ -1,0 +1,57 @@
+// spacevla_xr: select grasp and place anchors in VR (any OpenXR runtime with XR_MND_headless, e.g.
+// the simulated headset) by pointing the right controller at the scene served by an anchor server.
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+#include "spacevla/xr_client/app.hpp"
+
+int main(int argc, char** argv) {
+  using namespace spacevla::xr_client;
+  AppOptions o;
+  std::string calibration;
+  std::vector<std::string> support{"table"};
+  int retry_ms = static_cast<int>(o.retry_delay.count());
+  CLI::App app{
+      "SpaceVLA XR client: point the right controller's aim ray at an object and press select to place the\n"
+      "grasp anchor, again at the table (or an object) for the place anchor; undo removes the last one.\n"
+      "The OpenXR loader picks the runtime: the system's active one, or XR_RUNTIME_JSON=<manifest>\n"
+      "(the simulated headset: XR_RUNTIME_JSON=build/xr_client/sim_headset/sim_headset.json with\n"
+      "SIM_HEADSET_TRACE=<trace file>)."};
+  app.add_option("--server", o.link.address, "anchor server host:port")->capture_default_str();
+  app.add_option("--token", o.link.token, "bearer token for the anchor server (default: $SPACEVLA_TOKEN)")
+      ->envname("SPACEVLA_TOKEN");
+  app.add_option("--scene", o.link.scene_id, "scene on the anchor server")->capture_default_str();
+  app.add_option("--author", o.author, "author recorded with the anchors")->capture_default_str();
+  app.add_option("--radius", o.radius_m, "anchor radius, metres")->capture_default_str()->check(CLI::Range(1e-4, 1.0));
+  app.add_option("--calibration", calibration,
+                 "JSON file with T_world_stage, or 3+ touched point pairs solved by Umeyama (default: stage floor "
+                 "0.75 m below the world origin, stage -z = world +y)");
+  app.add_option("--support", support, "objects that carry place anchors but are never grasped")
+      ->capture_default_str();
+  app.add_option("--session-attempts", o.session_attempts, "xrCreateSession tries before giving up")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--retry-ms", retry_ms, "wait between xrCreateSession tries, ms")->capture_default_str();
+  app.add_option("--max-frames", o.max_frames, "end the session after this many frames (0: when the runtime ends it)")
+      ->capture_default_str();
+  app.add_flag("--quiet", o.quiet, "only errors and anchor changes");
+  CLI11_PARSE(app, argc, argv);
+  o.retry_delay = std::chrono::milliseconds(retry_ms);
+  o.support_objects = std::set<std::string>(support.begin(), support.end());
+  if (!calibration.empty()) {
+    try {
+      PointCalibration solved;
+      solved.rms_residual_m = -1.0;
+      o.T_world_stage = load_T_world_stage(calibration, &solved);
+      if (solved.rms_residual_m >= 0.0) {
+        std::cout << "xr_client: calibration from touched points, RMS residual " << solved.rms_residual_m * 1000.0
+                  << " mm (max " << solved.max_residual_m * 1000.0 << " mm)" << std::endl;
+      }
+    } catch (const CalibrationError& e) {
+      std::cerr << "xr_client: " << e.what() << std::endl;
+      return 1;
+    }
+  }
+  XrClientApp client(o);
+  return client.run().exit_code;
+}
