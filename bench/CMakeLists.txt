@@ -14,3 +14,10 @@ target_compile_definitions(bench_sim PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASS
 add_executable(bench_collect bench_collect.cpp)
 target_link_libraries(bench_collect PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
 target_compile_definitions(bench_collect PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+
+add_executable(bench_xr bench_xr.cpp)
+target_link_libraries(bench_xr PRIVATE spacevla_xr_client spacevla_sim_headset_trace spacevla_anchor_core
+  nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_xr PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}"
+  SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
+add_dependencies(bench_xr sim_headset)

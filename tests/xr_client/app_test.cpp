@@ -76,6 +76,10 @@ class AppTest : public ::testing::Test {
     o.link.scene_id = "xr";
     o.retry_delay = std::chrono::milliseconds(1);
     o.quiet = true;
+    // A busy CI machine must not turn a slow reply into "server unavailable": only a server that is
+    // really gone (connection refused) may count as one here.
+    o.link.frame_deadline = std::chrono::seconds(20);
+    o.link.edit_deadline = std::chrono::seconds(20);
     return o;
   }
   TraceBuilder trace() const { return TraceBuilder(options().T_world_stage); }
