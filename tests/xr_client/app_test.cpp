@@ -328,18 +328,22 @@ TEST_F(AppTest, ShowsAnchorsOtherClientsCreate) {
 
 // ---- the binary ----------------------------------------------------------------------------------------
 
-TEST_F(AppTest, BinaryRunsTheTraceEndToEnd) {
-  TraceBuilder t = trace();
-  grasp_then_place(t);
-  t.write(trace_file());
-  Child app(SPACEVLA_XR_BIN, {"--server", server_->address(), "--scene", "xr"});
+TEST_F(AppTest, BinaryRunsTheCommittedTraceEndToEnd) {
+  // The trace asset the README uses: mug handle, then the table spot (0.22, -0.1, 0).
+  Child app(SPACEVLA_XR_BIN, {"--server", server_->address(), "--scene", "xr"},
+            {{"SIM_HEADSET_TRACE", std::string(SPACEVLA_ASSETS_DIR) + "/traces/mug_handle_then_table.txt"}});
   const int status = app.wait();
   const std::string out = app.read_stdout(), err = app.read_stderr();
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0) << out << err;
   EXPECT_NE(out.find("grasp anchor"), std::string::npos) << out;
   EXPECT_NE(out.find("place anchor"), std::string::npos) << out;
-  EXPECT_EQ(server_anchors().size(), 2u);
+  const auto stored = server_anchors();
+  ASSERT_EQ(stored.size(), 2u);
+  for (const auto& a : stored) {
+    if (a.kind() == v1::GRASP) expect_grasp_on_handle(a);
+    if (a.kind() == v1::PLACE) expect_place_at(a, kPlaceSpot);
+  }
 }
 
 TEST_F(AppTest, NoRuntimeExitsNonZeroSayingHowToSetOne) {
@@ -376,6 +380,44 @@ TEST_F(AppTest, UnknownSceneIsRefusedWithTheReason) {
   const RunResult r = app.run();
   EXPECT_EQ(r.exit_code, kExitSceneRefused);
   EXPECT_NE(err.str().find("refused scene 'nope': NOT_FOUND"), std::string::npos) << err.str();
+}
+
+}  // namespace
+
+namespace {
+
+// Calibration mode: the user touches three known table points; the app solves T_world_stage.
+TEST_F(AppTest, ThreePointCalibrationByTouchingTablePoints) {
+  // The true calibration differs from the default (the user stands turned and offset).
+  Eigen::Isometry3d truth = default_T_world_stage();
+  truth = Eigen::AngleAxisd(0.3, Vector3d::UnitZ()) * truth;
+  truth.translation() += Vector3d(0.4, -0.9, 0.0);
+  const std::vector<Vector3d> world{{0.35, -0.2, 0.0}, {0.35, 0.2, 0.0}, {0.05, 0.0, 0.0}};
+  // Touch offsets: 1-2 mm of hand noise (fixed, so the test is deterministic).
+  const std::vector<Vector3d> noise{{0.001, -0.002, 0.0005}, {-0.0015, 0.001, -0.001}, {0.0005, 0.0015, 0.001}};
+  TraceBuilder t(truth);
+  for (size_t i = 0; i < world.size(); ++i) {
+    const Vector3d p = world[i] + noise[i];
+    t.select_at(0.1 + 0.3 * static_cast<double>(i), p, Vector3d(0, 0, -1));
+  }
+  t.write(trace_file());
+  AppOptions o = options();
+  o.calibration_points_world = world;
+  o.calibration_out = dir_.file("calibration.json");
+  o.link.scene_id = "not-needed";  // calibration does not use the anchor server
+  std::ostringstream out, err;
+  XrClientApp app(o, out, err);
+  const RunResult r = app.run();
+  ASSERT_EQ(r.exit_code, kExitOk) << all_messages(r) << err.str();
+  ASSERT_TRUE(r.calibration.has_value()) << all_messages(r);
+  std::printf("[ calibration ] touched 3 table points with 1-2 mm noise: RMS residual %.2f mm\n",
+              r.calibration->rms_residual_m * 1e3);
+  EXPECT_LT(r.calibration->rms_residual_m, 0.003);
+  const Eigen::Isometry3d solved = load_T_world_stage(o.calibration_out);
+  const Vector3d mug_stage = truth.inverse() * Vector3d(0.1, 0.0, 0.05);
+  EXPECT_LT((solved * mug_stage - Vector3d(0.1, 0.0, 0.05)).norm(), 0.004);
+  EXPECT_TRUE(said(r, "calibration solved: RMS residual")) << all_messages(r);
+  EXPECT_TRUE(server_anchors().empty());
 }
 
 }  // namespace

@@ -80,6 +80,8 @@ struct XrClientApp::Xr {
   bool server_up = true;
   std::optional<RayHit> hit;
   Eigen::Vector3d origin_world{0, 0, 0}, direction_world{0, 0, 0};
+  Eigen::Vector3d origin_stage{0, 0, 0};
+  std::vector<Eigen::Vector3d> calibration_stage;  // touched points so far (calibration mode)
   std::unique_ptr<Selection> selection;
   std::set<std::string> own_ids;
 
@@ -119,7 +121,8 @@ RunResult XrClientApp::run() {
   Xr& x = *xr_;
   try {
     // ---- the anchor server: a refused scene is fatal, an absent server is not (we retry per frame).
-    const grpc::Status scene = link_->check_scene();
+    const bool calibrating = !options_.calibration_points_world.empty();
+    const grpc::Status scene = calibrating ? grpc::Status::OK : link_->check_scene();
     if (!scene.ok() && !is_transport_failure(scene)) {
       throw XrFailure{kExitSceneRefused, "the anchor server at " + options_.link.address + " refused scene '" +
                                              options_.link.scene_id + "': " + status_code_name(scene.error_code()) +
@@ -130,7 +133,7 @@ RunResult XrClientApp::run() {
       say("anchor server at " + options_.link.address + " unavailable (" + status_code_name(scene.error_code()) +
           "); retrying every frame");
     }
-    link_->start_watch();
+    if (!calibrating) link_->start_watch();
 
     // ---- instance: XR_MND_headless when the runtime offers it.
     uint32_t count = 0;
@@ -433,10 +436,14 @@ void XrClientApp::interact(int64_t display_time, FrameReport* report) {
     const Eigen::Vector3d origin_stage(p.position.x, p.position.y, p.position.z);
     // The aim pose points along its -z axis (OpenXR's aim pose convention).
     const Eigen::Vector3d dir_stage = q_stage_aim.normalized() * Eigen::Vector3d(0, 0, -1);
+    x.origin_stage = origin_stage;
     x.origin_world = options_.T_world_stage * origin_stage;
     x.direction_world = options_.T_world_stage.linear() * dir_stage;
     std::optional<RayHit> hit;
-    const grpc::Status s = link_->raycast(x.origin_world, x.direction_world, &hit);
+    // Calibration mode needs no anchor server: the touched positions are all it records.
+    const grpc::Status s = options_.calibration_points_world.empty()
+                               ? link_->raycast(x.origin_world, x.direction_world, &hit)
+                               : grpc::Status::OK;
     report->raycast_done = true;
     report->locate_raycast_us =
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
@@ -470,6 +477,17 @@ void XrClientApp::interact(int64_t display_time, FrameReport* report) {
     return st.isActive && st.changedSinceLastSync && st.currentState;
   };
 
+  const bool calibrating = !options_.calibration_points_world.empty();
+  if (calibrating) {
+    if (pressed(x.select)) {
+      if (x.tracked) {
+        calibrate_select(x.origin_stage);
+      } else {
+        say("calibration point ignored: the controller is not tracked", Level::kError);
+      }
+    }
+    return;
+  }
   if (pressed(x.select)) {
     if (!x.tracked) {
       say("select ignored: the controller is not tracked", Level::kError);
@@ -518,6 +536,36 @@ void XrClientApp::interact(int64_t display_time, FrameReport* report) {
             Level::kError);
       }
     }
+  }
+}
+
+void XrClientApp::calibrate_select(const Eigen::Vector3d& p_stage) {
+  Xr& x = *xr_;
+  const auto& world = options_.calibration_points_world;
+  if (x.calibration_stage.size() >= world.size()) return;
+  x.calibration_stage.push_back(p_stage);
+  const size_t k = x.calibration_stage.size();
+  say("calibration point " + std::to_string(k) + " of " + std::to_string(world.size()) + " at stage " + fmt3(p_stage) +
+          " (world " + fmt3(world[k - 1]) + ")" +
+          (k < world.size() ? "; now touch world " + fmt3(world[k]) : std::string()),
+      Level::kNotice);
+  pulse(0.8, 60'000'000);
+  if (k < world.size()) return;
+  try {
+    const PointCalibration c = solve_point_calibration(x.calibration_stage, world);
+    result_.calibration = c;
+    if (!options_.calibration_out.empty()) write_T_world_stage(options_.calibration_out, c.T_world_stage);
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "calibration solved: RMS residual %.2f mm, max %.2f mm", c.rms_residual_m * 1e3,
+                  c.max_residual_m * 1e3);
+    say(std::string(buf) + (options_.calibration_out.empty() ? "" : "; written to " + options_.calibration_out),
+        Level::kNotice);
+  } catch (const CalibrationError& e) {
+    say(std::string(e.what()) + "; calibration not written", Level::kError);
+  }
+  if (!x.exit_requested) {
+    x.exit_requested = true;
+    check(xrRequestExitSession(x.session), "xrRequestExitSession");
   }
 }
 

@@ -68,6 +68,17 @@ Eigen::Vector3d vec3_field(const nlohmann::json& j, const std::string& where) {
 
 }  // namespace
 
+void write_T_world_stage(const std::string& path, const Eigen::Isometry3d& T) {
+  const Eigen::Quaterniond q(T.rotation());
+  const nlohmann::json j = {
+      {"T_world_stage",
+       {{"translation", {T.translation().x(), T.translation().y(), T.translation().z()}},
+        {"rotation", {{"qw", q.w()}, {"qx", q.x()}, {"qy", q.y()}, {"qz", q.z()}}}}}};
+  std::ofstream out(path, std::ios::trunc);
+  out << j.dump(2) << "\n";
+  if (!out) throw CalibrationError(path + ": cannot write the calibration file");
+}
+
 Eigen::Isometry3d load_T_world_stage(const std::string& path, PointCalibration* solved) {
   std::ifstream in(path);
   if (!in) throw CalibrationError(path + ": cannot open the calibration file");

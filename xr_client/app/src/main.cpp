@@ -35,8 +35,22 @@ int main(int argc, char** argv) {
   app.add_option("--max-frames", o.max_frames, "end the session after this many frames (0: when the runtime ends it)")
       ->capture_default_str();
   app.add_flag("--quiet", o.quiet, "only errors and anchor changes");
+  std::vector<double> touch;
+  app.add_option("--calibrate", o.calibration_out,
+                 "calibration mode: touch the --touch world points in turn (select at each), solve T_world_stage "
+                 "(Umeyama) and write it to this file");
+  app.add_option("--touch", touch, "world points for --calibrate, x y z each (at least 3 points, not collinear)")
+      ->expected(-1);
   CLI11_PARSE(app, argc, argv);
   o.retry_delay = std::chrono::milliseconds(retry_ms);
+  if (!o.calibration_out.empty()) {
+    if (touch.size() < 9 || touch.size() % 3 != 0) {
+      std::cerr << "xr_client: --touch: expected 3 or more points as x y z triples, got " << touch.size()
+                << " numbers" << std::endl;
+      return 1;
+    }
+    for (size_t i = 0; i + 2 < touch.size(); i += 3) o.calibration_points_world.emplace_back(touch[i], touch[i + 1], touch[i + 2]);
+  }
   o.support_objects = std::set<std::string>(support.begin(), support.end());
   if (!calibration.empty()) {
     try {

@@ -37,6 +37,11 @@ struct AppOptions {
   std::chrono::milliseconds retry_delay{500};  // between them
   int64_t max_frames = 0;                      // ask the runtime to end the session after this many; 0 = never
   bool quiet = false;                          // no per-event messages (errors still go out)
+  // Calibration mode: instead of placing anchors, each select records the controller's position in
+  // STAGE while the user touches calibration_points_world[k] in turn; after the last one T_world_stage
+  // is solved (Umeyama), written to calibration_out (the --calibration file format) and the session ends.
+  std::vector<Eigen::Vector3d> calibration_points_world;
+  std::string calibration_out;
 };
 
 // Exit codes of run().
@@ -68,6 +73,7 @@ struct RunResult {
   int haptic_pulses = 0;
   int session_attempts = 0;
   std::vector<std::string> messages;  // every line said, without the "xr_client: " prefix
+  std::optional<PointCalibration> calibration;  // calibration mode: the solved transform
 };
 
 class XrClientApp {
@@ -93,6 +99,7 @@ class XrClientApp {
   void interact(int64_t display_time, FrameReport* report);
   void pulse(double amplitude, int64_t duration_ns);
   void report_watch_changes();
+  void calibrate_select(const Eigen::Vector3d& p_stage);
   bool poll_events();
 
   AppOptions options_;

@@ -38,6 +38,9 @@ struct PointCalibration {
 PointCalibration solve_point_calibration(const std::vector<Eigen::Vector3d>& p_stage,
                                          const std::vector<Eigen::Vector3d>& p_world);
 
+// Writes T in the explicit form above (throws CalibrationError when the file cannot be written).
+void write_T_world_stage(const std::string& path, const Eigen::Isometry3d& T_world_stage);
+
 // Reads a config file as described above; errors name the file and the bad field.
 Eigen::Isometry3d load_T_world_stage(const std::string& path, PointCalibration* solved = nullptr);
 
