@@ -421,3 +421,75 @@ TEST_F(AppTest, ThreePointCalibrationByTouchingTablePoints) {
 }
 
 }  // namespace
+
+namespace {
+
+int message_index(const RunResult& r, const std::string& needle) {
+  for (size_t i = 0; i < r.messages.size(); ++i) {
+    if (r.messages[i].find(needle) != std::string::npos) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+// The headset takes input focus away (system menu) while the user presses select, then gives it back.
+TEST_F(AppTest, InputFocusLossPausesSelectionUntilFocusReturns) {
+  TraceBuilder t = trace();
+  t.aim(0.0, kHandleOrigin, kHandleDir);
+  t.select_at(0.2, kHandleOrigin, kHandleDir);  // pressed 0.3-0.4 s: while unfocused
+  t.select_at(0.6, kHandleOrigin, kHandleDir);  // pressed 0.7-0.8 s: focused again
+  t.write(trace_file());
+  ::setenv("SIM_HEADSET_UNFOCUSED", "0.25,0.5", 1);
+  std::ostringstream out, err;
+  XrClientApp app(options(), out, err);
+  int unfocused_frames = 0;
+  app.on_frame = [&](const FrameReport& f) { unfocused_frames += f.focused ? 0 : 1; };
+  const RunResult r = app.run();
+  ASSERT_EQ(r.exit_code, kExitOk) << all_messages(r);
+  EXPECT_GT(unfocused_frames, 15);  // frames went on while unfocused (0.25 s at 90 Hz ~ 22)
+  const int away = message_index(r, "took input focus away"), back = message_index(r, "input focus back"),
+            grasp = message_index(r, "grasp anchor ");
+  ASSERT_GE(away, 0) << all_messages(r);
+  ASSERT_GT(back, away) << all_messages(r);
+  EXPECT_GT(grasp, back) << all_messages(r);  // the press while unfocused made nothing
+  ASSERT_EQ(r.anchors.size(), 1u) << all_messages(r);
+  expect_grasp_on_handle(r.anchors[0]);
+  EXPECT_EQ(server_anchors().size(), 1u);
+}
+
+}  // namespace
+
+namespace {
+
+// The suggested bindings work on every controller the app knows: the headset emulates each profile.
+TEST_F(AppTest, EveryControllerProfileSelects) {
+  TraceBuilder t = trace();
+  grasp_then_place(t);
+  t.write(trace_file());
+  for (const char* profile : {"/interaction_profiles/oculus/touch_controller", "/interaction_profiles/valve/index_controller",
+                              "/interaction_profiles/htc/vive_controller", "/interaction_profiles/khr/simple_controller"}) {
+    SCOPED_TRACE(profile);
+    ::setenv("SIM_HEADSET_PROFILE", profile, 1);
+    std::ostringstream out, err;
+    XrClientApp app(options(), out, err);
+    const RunResult r = app.run();
+    ASSERT_EQ(r.exit_code, kExitOk) << all_messages(r);
+    EXPECT_TRUE(said(r, std::string("right hand interaction profile: ") + profile)) << all_messages(r);
+    ASSERT_EQ(r.anchors.size(), 2u) << all_messages(r);
+    expect_grasp_on_handle(r.anchors[0]);
+    expect_place_at(r.anchors[1], kPlaceSpot);
+  }
+}
+
+TEST_F(AppTest, ARuntimeWithoutHeadlessSessionsIsRefusedClearly) {
+  TraceBuilder t = trace();
+  t.aim(0.0, kSkyOrigin, kSkyDir);
+  t.write(trace_file());
+  ::setenv("SIM_HEADSET_NO_HEADLESS", "1", 1);
+  std::ostringstream out, err;
+  XrClientApp app(options(), out, err);
+  const RunResult r = app.run();
+  EXPECT_EQ(r.exit_code, kExitNoHeadless);
+  EXPECT_NE(err.str().find("the runtime offers no XR_MND_headless"), std::string::npos) << err.str();
+}
+
+}  // namespace

@@ -158,7 +158,8 @@ inline void set_xr_env(const std::string& validation_file, const std::map<std::s
   ::setenv("XR_CORE_VALIDATION_EXPORT_TYPE", "text", 1);
   ::setenv("XR_CORE_VALIDATION_FILE_NAME", validation_file.c_str(), 1);
   for (const char* k : {"SIM_HEADSET_TRACE", "SIM_HEADSET_REALTIME", "SIM_HEADSET_FAIL_CREATE_SESSION",
-                        "SIM_HEADSET_HAPTICS_LOG", "SIM_HEADSET_PROFILE", "SIM_HEADSET_NO_HEADLESS"})
+                        "SIM_HEADSET_HAPTICS_LOG", "SIM_HEADSET_PROFILE", "SIM_HEADSET_NO_HEADLESS",
+                        "SIM_HEADSET_UNFOCUSED"})
     ::unsetenv(k);
   for (const auto& [k, v] : headset) ::setenv(k.c_str(), v.c_str(), 1);
 }

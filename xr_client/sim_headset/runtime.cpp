@@ -15,6 +15,8 @@
 //   SIM_HEADSET_HAPTICS_LOG=file      every applied haptic pulse appended as one JSON line
 //   SIM_HEADSET_PROFILE=path          the controller's interaction profile (default khr/simple_controller)
 //   SIM_HEADSET_NO_HEADLESS=1         do not offer XR_MND_headless (a runtime that needs graphics)
+//   SIM_HEADSET_UNFOCUSED=t0,t1       the session loses input focus from trace time t0 to t1 (seconds), as
+//                                     when the user opens the system menu: FOCUSED -> VISIBLE -> FOCUSED
 #define XR_NO_PROTOTYPES 1
 #include <openxr/openxr.h>
 #include <openxr/openxr_reflection.h>
@@ -66,6 +68,7 @@ struct Options {
   std::string haptics_log;
   std::string profile = "/interaction_profiles/khr/simple_controller";
   bool offer_headless = true;
+  double unfocused_from_s = -1.0, unfocused_until_s = -1.0;
 
   static Options from_env() {
     Options o;
@@ -75,6 +78,11 @@ struct Options {
     o.haptics_log = env_or("SIM_HEADSET_HAPTICS_LOG", "");
     o.profile = env_or("SIM_HEADSET_PROFILE", o.profile);
     o.offer_headless = env_or("SIM_HEADSET_NO_HEADLESS", "0") != "1";
+    const std::string unfocused = env_or("SIM_HEADSET_UNFOCUSED", "");
+    if (!unfocused.empty() &&
+        std::sscanf(unfocused.c_str(), "%lf,%lf", &o.unfocused_from_s, &o.unfocused_until_s) != 2) {
+      o.unfocused_from_s = o.unfocused_until_s = -2.0;  // reported at xrCreateInstance
+    }
     return o;
   }
 };
@@ -392,6 +400,10 @@ XRAPI_ATTR XrResult XRAPI_CALL CreateInstance(const XrInstanceCreateInfo* info, 
     } else {
       return XR_ERROR_EXTENSION_NOT_PRESENT;
     }
+  }
+  if (inst->options.unfocused_from_s == -2.0) {
+    log_error("SIM_HEADSET_UNFOCUSED=" + env_or("SIM_HEADSET_UNFOCUSED", "") + " is not 't0,t1' (trace seconds)");
+    return XR_ERROR_INITIALIZATION_FAILED;
   }
   if (find_profile(inst->options.profile) == nullptr) {
     log_error("SIM_HEADSET_PROFILE=" + inst->options.profile + " is not a profile this headset has");
@@ -729,6 +741,14 @@ XRAPI_ATTR XrResult XRAPI_CALL WaitFrame(XrSession session, const XrFrameWaitInf
     s->last_display = display;
     realtime = inst->options.realtime;
     wake = s->wall_t0 + std::chrono::nanoseconds(display - s->t0);
+    // Input focus taken away (and given back) over the configured window.
+    const double t_s = trace_time_s(*s, display);
+    const bool unfocused = t_s >= inst->options.unfocused_from_s && t_s < inst->options.unfocused_until_s;
+    if (unfocused && s->state == XR_SESSION_STATE_FOCUSED) {
+      set_state(*inst, id_of(session), *s, XR_SESSION_STATE_VISIBLE, display);
+    } else if (!unfocused && s->state == XR_SESSION_STATE_VISIBLE && !s->exit_requested) {
+      set_state(*inst, id_of(session), *s, XR_SESSION_STATE_FOCUSED, display);
+    }
     // The trace has ended: the headset asks the application to stop (STOPPING, then EXITING).
     if (inst->trace.has_end() && trace_time_s(*s, display) > inst->trace.end_s() &&
         s->state != XR_SESSION_STATE_STOPPING) {

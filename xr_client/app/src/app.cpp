@@ -76,7 +76,7 @@ struct XrClientApp::Xr {
 
   // Per-frame memory, kept between frames.
   bool tracked = true;
-  bool tracking_reported = false;
+  bool last_frame_focused = true;
   bool server_up = true;
   std::optional<RayHit> hit;
   Eigen::Vector3d origin_world{0, 0, 0}, direction_world{0, 0, 0};
@@ -374,6 +374,13 @@ void XrClientApp::frame() {
   report.frame = result_.frames;
   report.display_time_ns = fs.predictedDisplayTime;
   report.focused = x.state == XR_SESSION_STATE_FOCUSED;
+  // Focus away while the session keeps running (system menu, another app): the frames go on, input not.
+  if (!report.focused && x.last_frame_focused && x.state == XR_SESSION_STATE_VISIBLE) {
+    say("the headset took input focus away (system menu, another app): pointing paused", Level::kNotice);
+  } else if (report.focused && !x.last_frame_focused) {
+    say("input focus back: pointing resumed", Level::kNotice);
+  }
+  x.last_frame_focused = report.focused;
   if (report.focused) interact(fs.predictedDisplayTime, &report);
   report_watch_changes();
   XrFrameEndInfo ei{XR_TYPE_FRAME_END_INFO};
