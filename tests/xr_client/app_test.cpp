@@ -493,3 +493,51 @@ TEST_F(AppTest, ARuntimeWithoutHeadlessSessionsIsRefusedClearly) {
 }
 
 }  // namespace
+
+namespace {
+
+// The anchor server is not up yet when the client starts: it says so, keeps going, and works once the
+// server comes.
+TEST_F(AppTest, StartsWithoutTheAnchorServerAndConnectsWhenItComes) {
+  v1::Anchor desktop;
+  {
+    v1::CreateAnchorRequest req;
+    req.set_scene_id("xr");
+    req.set_kind(v1::PLACE);
+    req.set_author("desktop-user");
+    *req.mutable_ray()->mutable_origin_world() = at::vec3(0.3, 0.1, 0.5);
+    *req.mutable_ray()->mutable_direction_world() = at::vec3(0, 0, -1);
+    at::Ctx ctx;
+    ASSERT_TRUE(stub_->CreateAnchor(&ctx, req, &desktop).ok());
+  }
+  const int port = server_->port();
+  const std::string address = server_->address();
+  server_->kill9();
+  TraceBuilder t = trace();
+  t.aim(0.0, kHandleOrigin, kHandleDir);
+  t.select_at(0.1, kHandleOrigin, kHandleDir);  // refused: no server yet
+  t.select_at(0.6, kHandleOrigin, kHandleDir);  // the server is up
+  t.write(trace_file());
+  std::ostringstream out, err;
+  XrClientApp app(options(), out, err);
+  bool started = false;
+  app.on_frame = [&](const FrameReport& f) {
+    if (started || f.frame < 40) return;
+    started = true;
+    EXPECT_FALSE(f.server_available);
+    server_ = std::make_unique<AnchorServerProcess>(dir_.file("anchors.db"), port);
+    ASSERT_TRUE(app.link().wait_watched(desktop.anchor_id(), true, std::chrono::seconds(20)));
+  };
+  const RunResult r = app.run();
+  ASSERT_TRUE(started);
+  ASSERT_EQ(r.exit_code, kExitOk) << all_messages(r);
+  EXPECT_TRUE(said(r, "anchor server at " + address + " unavailable")) << all_messages(r);
+  EXPECT_TRUE(said(r, "select ignored: the anchor server is unavailable")) << all_messages(r);
+  EXPECT_TRUE(said(r, "anchor " + desktop.anchor_id() + " (place on 'table', by desktop-user) shown")) << all_messages(r);
+  ASSERT_EQ(r.anchors.size(), 1u) << all_messages(r);
+  expect_grasp_on_handle(r.anchors[0]);
+  connect();
+  EXPECT_EQ(server_anchors().size(), 2u);
+}
+
+}  // namespace
