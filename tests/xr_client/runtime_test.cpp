@@ -37,13 +37,15 @@ class RuntimeTest : public ::testing::Test {
     if (instance_) xrDestroyInstance(instance_);
   }
 
-  XrResult create_instance(bool headless = true) {
-    const char* ext[] = {XR_MND_HEADLESS_EXTENSION_NAME};
+  XrResult create_instance(bool headless = true, bool automation = false) {
+    std::vector<const char*> ext;
+    if (headless) ext.push_back(XR_MND_HEADLESS_EXTENSION_NAME);
+    if (automation) ext.push_back(XR_EXT_CONFORMANCE_AUTOMATION_EXTENSION_NAME);
     XrInstanceCreateInfo ci{XR_TYPE_INSTANCE_CREATE_INFO};
     std::snprintf(ci.applicationInfo.applicationName, sizeof ci.applicationInfo.applicationName, "runtime_test");
     ci.applicationInfo.apiVersion = XR_MAKE_VERSION(1, 0, 0);
-    ci.enabledExtensionCount = headless ? 1 : 0;
-    ci.enabledExtensionNames = ext;
+    ci.enabledExtensionCount = static_cast<uint32_t>(ext.size());
+    ci.enabledExtensionNames = ext.data();
     return xrCreateInstance(&ci, &instance_);
   }
   XrSystemId system() {
@@ -372,6 +374,90 @@ TEST_F(RuntimeTest, ActionsSpacesAndHapticsFollowTheTrace) {
   EXPECT_FALSE(fs.shouldRender);
   ASSERT_EQ(xrEndSession(session_), XR_SUCCESS);
   EXPECT_EQ(drain_states(), (std::vector<XrSessionState>{XR_SESSION_STATE_IDLE, XR_SESSION_STATE_EXITING}));
+}
+
+TEST_F(RuntimeTest, ConformanceAutomationInjectsButtonsAndPoses) {
+  // Without the extension enabled its functions are not there.
+  ASSERT_EQ(create_instance(), XR_SUCCESS);
+  PFN_xrVoidFunction fn = nullptr;
+  EXPECT_EQ(xrGetInstanceProcAddr(instance_, "xrSetInputDeviceActiveEXT", &fn), XR_ERROR_FUNCTION_UNSUPPORTED);
+  ASSERT_EQ(xrDestroyInstance(instance_), XR_SUCCESS);
+  instance_ = XR_NULL_HANDLE;
+
+  ASSERT_EQ(create_instance(true, true), XR_SUCCESS);
+  PFN_xrSetInputDeviceActiveEXT set_active = nullptr;
+  PFN_xrSetInputDeviceStateBoolEXT set_bool = nullptr;
+  PFN_xrSetInputDeviceLocationEXT set_location = nullptr;
+  ASSERT_EQ(xrGetInstanceProcAddr(instance_, "xrSetInputDeviceActiveEXT", reinterpret_cast<PFN_xrVoidFunction*>(&set_active)), XR_SUCCESS);
+  ASSERT_EQ(xrGetInstanceProcAddr(instance_, "xrSetInputDeviceStateBoolEXT", reinterpret_cast<PFN_xrVoidFunction*>(&set_bool)), XR_SUCCESS);
+  ASSERT_EQ(xrGetInstanceProcAddr(instance_, "xrSetInputDeviceLocationEXT", reinterpret_cast<PFN_xrVoidFunction*>(&set_location)), XR_SUCCESS);
+  const XrPath right = path("/user/hand/right");
+  XrActionSetCreateInfo asci{XR_TYPE_ACTION_SET_CREATE_INFO};
+  std::strcpy(asci.actionSetName, "set");
+  std::strcpy(asci.localizedActionSetName, "Set");
+  XrActionSet set;
+  ASSERT_EQ(xrCreateActionSet(instance_, &asci, &set), XR_SUCCESS);
+  XrAction aim, select;
+  XrActionCreateInfo aci{XR_TYPE_ACTION_CREATE_INFO};
+  aci.countSubactionPaths = 1;
+  aci.subactionPaths = &right;
+  std::strcpy(aci.actionName, "aim");
+  std::strcpy(aci.localizedActionName, "Aim");
+  aci.actionType = XR_ACTION_TYPE_POSE_INPUT;
+  ASSERT_EQ(xrCreateAction(set, &aci, &aim), XR_SUCCESS);
+  std::strcpy(aci.actionName, "select");
+  std::strcpy(aci.localizedActionName, "Select");
+  aci.actionType = XR_ACTION_TYPE_BOOLEAN_INPUT;
+  ASSERT_EQ(xrCreateAction(set, &aci, &select), XR_SUCCESS);
+  const XrPath select_src = path("/user/hand/right/input/select/click"), aim_src = path("/user/hand/right/input/aim/pose");
+  XrActionSuggestedBinding b[] = {{aim, aim_src}, {select, select_src}};
+  XrInteractionProfileSuggestedBinding sb{XR_TYPE_INTERACTION_PROFILE_SUGGESTED_BINDING};
+  sb.interactionProfile = path("/interaction_profiles/khr/simple_controller");
+  sb.countSuggestedBindings = 2;
+  sb.suggestedBindings = b;
+  ASSERT_EQ(xrSuggestInteractionProfileBindings(instance_, &sb), XR_SUCCESS);
+  begin();
+  XrSpace stage, aim_space;
+  XrReferenceSpaceCreateInfo rs{XR_TYPE_REFERENCE_SPACE_CREATE_INFO};
+  rs.referenceSpaceType = XR_REFERENCE_SPACE_TYPE_STAGE;
+  rs.poseInReferenceSpace.orientation.w = 1;
+  ASSERT_EQ(xrCreateReferenceSpace(session_, &rs, &stage), XR_SUCCESS);
+  XrActionSpaceCreateInfo aspci{XR_TYPE_ACTION_SPACE_CREATE_INFO};
+  aspci.action = aim;
+  aspci.poseInActionSpace.orientation.w = 1;
+  ASSERT_EQ(xrCreateActionSpace(session_, &aspci, &aim_space), XR_SUCCESS);
+  XrSessionActionSetsAttachInfo attach{XR_TYPE_SESSION_ACTION_SETS_ATTACH_INFO};
+  attach.countActionSets = 1;
+  attach.actionSets = &set;
+  ASSERT_EQ(xrAttachSessionActionSets(session_, &attach), XR_SUCCESS);
+
+  EXPECT_EQ(set_active(session_, path("/interaction_profiles/acme/none"), right, XR_TRUE), XR_ERROR_PATH_UNSUPPORTED);
+  ASSERT_EQ(set_active(session_, sb.interactionProfile, right, XR_TRUE), XR_SUCCESS);
+  EXPECT_EQ(set_bool(session_, right, path("/user/hand/left/input/select/click"), XR_TRUE), XR_ERROR_PATH_UNSUPPORTED);
+  ASSERT_EQ(set_bool(session_, right, select_src, XR_TRUE), XR_SUCCESS);
+  XrPosef pose{{0, 0, 0, 1}, {1.0f, 2.0f, 3.0f}};
+  ASSERT_EQ(set_location(session_, right, aim_src, stage, pose), XR_SUCCESS);
+  pose.orientation.w = 3;
+  EXPECT_EQ(set_location(session_, right, aim_src, stage, pose), XR_ERROR_POSE_INVALID);
+
+  const XrFrameState fs = wait_frame();
+  XrActiveActionSet active{set, XR_NULL_PATH};
+  XrActionsSyncInfo si{XR_TYPE_ACTIONS_SYNC_INFO};
+  si.countActiveActionSets = 1;
+  si.activeActionSets = &active;
+  ASSERT_EQ(xrSyncActions(session_, &si), XR_SUCCESS);
+  XrActionStateGetInfo gi{XR_TYPE_ACTION_STATE_GET_INFO};
+  gi.action = select;
+  XrActionStateBoolean st{XR_TYPE_ACTION_STATE_BOOLEAN};
+  ASSERT_EQ(xrGetActionStateBoolean(session_, &gi, &st), XR_SUCCESS);
+  EXPECT_TRUE(st.isActive);
+  EXPECT_TRUE(st.currentState);  // injected (the trace's select is up at t = 0)
+  XrSpaceLocation loc{XR_TYPE_SPACE_LOCATION};
+  ASSERT_EQ(xrLocateSpace(aim_space, stage, fs.predictedDisplayTime, &loc), XR_SUCCESS);
+  EXPECT_NE(loc.locationFlags & XR_SPACE_LOCATION_POSITION_VALID_BIT, 0u);
+  EXPECT_NEAR(loc.pose.position.x, 1.0, 1e-6);
+  EXPECT_NEAR(loc.pose.position.y, 2.0, 1e-6);
+  EXPECT_NEAR(loc.pose.position.z, 3.0, 1e-6);
 }
 
 TEST_F(RuntimeTest, CoreValidationLayerReportsAnInvalidCall) {

@@ -3,7 +3,9 @@
 // manifest (XR_RUNTIME_JSON) and negotiates through xrNegotiateLoaderRuntimeInterface, the only
 // exported symbol; every other entry point is reached through xrGetInstanceProcAddr.
 //
-// It offers XR_MND_headless (sessions without a graphics binding; no swapchain formats). Handles are
+// It offers XR_MND_headless (sessions without a graphics binding; no swapchain formats) and
+// XR_EXT_conformance_automation (tests inject the right controller's buttons and pose instead of the
+// trace's once they set the device active). Handles are
 // opaque ids looked up in per-type tables, so a stale or forged handle is XR_ERROR_HANDLE_INVALID,
 // never a crash; structure types are checked on every input and output struct.
 //
@@ -124,8 +126,17 @@ struct SpaceObj {
   Eigen::Isometry3d T_base_space = Eigen::Isometry3d::Identity();  // pose in the reference / action frame
 };
 
+// XR_EXT_conformance_automation: injected input of the right controller, used instead of the trace's
+// while `active`.
+struct Automation {
+  bool active = false;
+  std::map<std::string, float> values;                                 // input source path -> value
+  std::map<std::string, std::pair<uint64_t, Eigen::Isometry3d>> poses;  // pose source -> (space, pose in it)
+};
+
 struct SessionObj {
   uint64_t instance = 0;
+  Automation automation;
   XrSessionState state = XR_SESSION_STATE_UNKNOWN;
   bool running = false;
   bool exit_requested = false;
@@ -151,6 +162,7 @@ struct InstanceObj {
   Options options;
   Trace trace = Trace::at_rest();
   bool headless = false;
+  bool automation = false;  // XR_EXT_conformance_automation enabled
   bool system_queried = false;
   int session_failures_left = 0;
   uint64_t session = 0;
@@ -291,8 +303,12 @@ bool top_level_user_path(const std::string& p) {
 
 // ---- input ----------------------------------------------------------------------------------------------
 
-// The value of one bound source at trace sample `s` (1 / 0 for buttons).
-float source_value(const std::string& source, const TraceSample& s) {
+// The value of one bound source at trace sample `s` (1 / 0 for buttons), or the injected one.
+float source_value(const SessionObj& session, const std::string& source, const TraceSample& s) {
+  if (session.automation.active && source.rfind("/user/hand/right/", 0) == 0) {
+    const auto it = session.automation.values.find(source);
+    return it == session.automation.values.end() ? 0.0f : it->second;
+  }
   switch (source_kind(source)) {
     case SourceKind::kSelect: return s.select ? 1.0f : 0.0f;
     case SourceKind::kUndo: return s.undo ? 1.0f : 0.0f;
@@ -309,6 +325,9 @@ bool action_set_active(const SessionObj& s, const ActionObj& a, const std::vecto
 }
 
 // T_stage_space at `time` for an action (pose) space; false when not tracked or not active.
+bool locate_in_stage(const InstanceObj& inst, const SessionObj& s, const SpaceObj& sp, XrTime time,
+                     Eigen::Isometry3d* T_stage);
+
 bool locate_action(const InstanceObj& inst, const SessionObj& s, const SpaceObj& sp, XrTime time,
                    Eigen::Isometry3d* T_stage) {
   auto it = g_actions.find(sp.action);
@@ -321,6 +340,18 @@ bool locate_action(const InstanceObj& inst, const SessionObj& s, const SpaceObj&
     if (!source_under(src, sub)) continue;
     const SourceKind k = source_kind(src);
     if (k != SourceKind::kAimPose && k != SourceKind::kGripPose) continue;
+    if (s.automation.active) {
+      // Injected: the pose in another space (never an action space, so this does not recurse).
+      const auto inj = s.automation.poses.find(src);
+      if (inj == s.automation.poses.end()) return false;
+      const auto base = g_spaces.find(inj->second.first);
+      Eigen::Isometry3d T_stage_base;
+      if (base == g_spaces.end() || base->second->is_action ||
+          !locate_in_stage(inst, s, *base->second, time, &T_stage_base))
+        return false;
+      *T_stage = T_stage_base * inj->second.second * sp.T_base_space;
+      return true;
+    }
     const TraceSample& sample = inst.trace.at(trace_time_s(s, time));
     if (!sample.tracked) return false;
     *T_stage = sample.T_stage_aim * sp.T_base_space;
@@ -354,6 +385,10 @@ std::vector<XrExtensionProperties> offered_extensions() {
     p.extensionVersion = XR_MND_headless_SPEC_VERSION;
     out.push_back(p);
   }
+  XrExtensionProperties a{XR_TYPE_EXTENSION_PROPERTIES};
+  std::snprintf(a.extensionName, sizeof a.extensionName, "%s", XR_EXT_CONFORMANCE_AUTOMATION_EXTENSION_NAME);
+  a.extensionVersion = XR_EXT_conformance_automation_SPEC_VERSION;
+  out.push_back(a);
   return out;
 }
 
@@ -397,6 +432,8 @@ XRAPI_ATTR XrResult XRAPI_CALL CreateInstance(const XrInstanceCreateInfo* info, 
     const std::string name = info->enabledExtensionNames[i] ? info->enabledExtensionNames[i] : "";
     if (name == XR_MND_HEADLESS_EXTENSION_NAME && inst->options.offer_headless) {
       inst->headless = true;
+    } else if (name == XR_EXT_CONFORMANCE_AUTOMATION_EXTENSION_NAME) {
+      inst->automation = true;
     } else {
       return XR_ERROR_EXTENSION_NOT_PRESENT;
     }
@@ -1178,7 +1215,7 @@ XRAPI_ATTR XrResult XRAPI_CALL SyncActions(XrSession session, const XrActionsSyn
         for (const auto& src : a->bound_sources) {
           if (!source_under(src, sub)) continue;
           bound = true;
-          value = std::max(value, source_value(src, sample));
+          value = std::max(value, source_value(*s, src, sample));
         }
         const bool was_active = st.active;
         st.active = focused && bound && action_set_active(*s, *a, active);
@@ -1333,11 +1370,78 @@ XRAPI_ATTR XrResult XRAPI_CALL StopHapticFeedback(XrSession session, const XrHap
   return s->state == XR_SESSION_STATE_FOCUSED ? XR_SUCCESS : XR_SESSION_NOT_FOCUSED;
 }
 
+// ---- XR_EXT_conformance_automation -------------------------------------------------------------------------
+
+// The session, and `top_level` / `source` checked: a hand, and a source path under it.
+XrResult automation_target(XrSession session, XrPath top_level, XrPath source, SessionObj** s_out,
+                           std::string* source_out) {
+  SessionObj* s = lookup(g_sessions, session);
+  if (!s) return XR_ERROR_HANDLE_INVALID;
+  InstanceObj& inst = *g_instances.at(s->instance);
+  const std::string* top = path_string(inst, top_level);
+  const std::string* src = path_string(inst, source);
+  if (!top || !src) return XR_ERROR_PATH_INVALID;
+  if (*top != "/user/hand/left" && *top != "/user/hand/right") return XR_ERROR_PATH_UNSUPPORTED;
+  if (src->rfind(*top + "/input/", 0) != 0) return XR_ERROR_PATH_UNSUPPORTED;
+  *s_out = s;
+  *source_out = *src;
+  return XR_SUCCESS;
+}
+
+XRAPI_ATTR XrResult XRAPI_CALL SetInputDeviceActiveEXT(XrSession session, XrPath profile, XrPath top_level, XrBool32 active) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SESSION_OR_RETURN(session, s, inst);
+  const std::string* p = path_string(*inst, profile);
+  const std::string* top = path_string(*inst, top_level);
+  if (!p || !top) return XR_ERROR_PATH_INVALID;
+  if (!find_profile(*p)) return XR_ERROR_PATH_UNSUPPORTED;
+  if (*top != "/user/hand/left" && *top != "/user/hand/right") return XR_ERROR_PATH_UNSUPPORTED;
+  if (*top == "/user/hand/right") s->automation.active = active == XR_TRUE;  // the left hand is not simulated
+  return XR_SUCCESS;
+}
+
+XrResult set_injected(XrSession session, XrPath top_level, XrPath source, float value) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SessionObj* s;
+  std::string src;
+  if (XrResult r = automation_target(session, top_level, source, &s, &src); r != XR_SUCCESS) return r;
+  s->automation.values[src] = value;
+  return XR_SUCCESS;
+}
+XRAPI_ATTR XrResult XRAPI_CALL SetInputDeviceStateBoolEXT(XrSession session, XrPath top, XrPath source, XrBool32 state) {
+  return set_injected(session, top, source, state ? 1.0f : 0.0f);
+}
+XRAPI_ATTR XrResult XRAPI_CALL SetInputDeviceStateFloatEXT(XrSession session, XrPath top, XrPath source, float state) {
+  if (!std::isfinite(state)) return XR_ERROR_VALIDATION_FAILURE;
+  return set_injected(session, top, source, state);
+}
+XRAPI_ATTR XrResult XRAPI_CALL SetInputDeviceStateVector2fEXT(XrSession session, XrPath top, XrPath source, XrVector2f state) {
+  // The simulated controller has no stick or pad to move: accepted and checked, read as zero.
+  if (!std::isfinite(state.x) || !std::isfinite(state.y)) return XR_ERROR_VALIDATION_FAILURE;
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SessionObj* s;
+  std::string src;
+  return automation_target(session, top, source, &s, &src);
+}
+XRAPI_ATTR XrResult XRAPI_CALL SetInputDeviceLocationEXT(XrSession session, XrPath top, XrPath source, XrSpace space,
+                                                         XrPosef pose) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SessionObj* s;
+  std::string src;
+  if (XrResult r = automation_target(session, top, source, &s, &src); r != XR_SUCCESS) return r;
+  SpaceObj* sp = lookup(g_spaces, space);
+  if (!sp || sp->session != id_of(session)) return XR_ERROR_HANDLE_INVALID;
+  if (!pose_valid(pose)) return XR_ERROR_POSE_INVALID;
+  s->automation.poses[src] = {id_of(space), from_xr(pose)};
+  return XR_SUCCESS;
+}
+
 // ---- dispatch -------------------------------------------------------------------------------------------
 
 struct Entry {
   PFN_xrVoidFunction fn;
-  bool without_instance;  // may be looked up with XR_NULL_HANDLE
+  bool without_instance;    // may be looked up with XR_NULL_HANDLE
+  bool automation = false;  // only with XR_EXT_conformance_automation enabled
 };
 
 const std::unordered_map<std::string, Entry>& entries() {
@@ -1398,6 +1502,12 @@ const std::unordered_map<std::string, Entry>& entries() {
       SIM_ENTRY("xrGetInputSourceLocalizedName", GetInputSourceLocalizedName, false),
       SIM_ENTRY("xrApplyHapticFeedback", ApplyHapticFeedback, false),
       SIM_ENTRY("xrStopHapticFeedback", StopHapticFeedback, false),
+      {"xrSetInputDeviceActiveEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceActiveEXT), false, true}},
+      {"xrSetInputDeviceStateBoolEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceStateBoolEXT), false, true}},
+      {"xrSetInputDeviceStateFloatEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceStateFloatEXT), false, true}},
+      {"xrSetInputDeviceStateVector2fEXT",
+       Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceStateVector2fEXT), false, true}},
+      {"xrSetInputDeviceLocationEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceLocationEXT), false, true}},
   };
 #undef SIM_ENTRY
   return table;
@@ -1414,11 +1524,14 @@ XRAPI_ATTR XrResult XRAPI_CALL GetInstanceProcAddr(XrInstance instance, const ch
     *function = it->second.fn;
     return XR_SUCCESS;
   }
+  bool automation = false;
   {
     std::lock_guard<std::mutex> lock(g_mutex);
-    if (!lookup(g_instances, instance)) return XR_ERROR_HANDLE_INVALID;
+    InstanceObj* inst = lookup(g_instances, instance);
+    if (!inst) return XR_ERROR_HANDLE_INVALID;
+    automation = inst->automation;
   }
-  if (it == table.end()) return XR_ERROR_FUNCTION_UNSUPPORTED;
+  if (it == table.end() || (it->second.automation && !automation)) return XR_ERROR_FUNCTION_UNSUPPORTED;
   *function = it->second.fn;
   return XR_SUCCESS;
 }
