@@ -541,3 +541,25 @@ TEST_F(AppTest, StartsWithoutTheAnchorServerAndConnectsWhenItComes) {
 }
 
 }  // namespace
+
+namespace {
+
+// --max-frames: the application asks the runtime to end the session (xrRequestExitSession) and exits
+// through STOPPING / EXITING like any other end.
+TEST_F(AppTest, MaxFramesEndsTheSessionThroughTheRuntime) {
+  TraceBuilder t = trace();
+  t.aim(0.0, kSkyOrigin, kSkyDir);
+  t.aim(5.0, kSkyOrigin, kSkyDir);
+  t.write(trace_file());
+  AppOptions o = options();
+  o.max_frames = 20;
+  std::ostringstream out, err;
+  XrClientApp app(o, out, err);
+  const RunResult r = app.run();
+  ASSERT_EQ(r.exit_code, kExitOk) << all_messages(r);
+  EXPECT_GE(r.frames, 20);
+  EXPECT_LE(r.frames, 22);
+  EXPECT_TRUE(said(r, "session state XR_SESSION_STATE_EXITING")) << all_messages(r);
+}
+
+}  // namespace

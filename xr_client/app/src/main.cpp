@@ -41,6 +41,9 @@ int main(int argc, char** argv) {
                  "(Umeyama) and write it to this file");
   app.add_option("--touch", touch, "world points for --calibrate, x y z each (at least 3 points, not collinear)")
       ->expected(-1);
+  app.footer(
+      "Exit status: 0 the session ended normally, 1 an OpenXR call failed, 2 no OpenXR runtime could be loaded,\n"
+      "3 the runtime offers no XR_MND_headless, 4 xrCreateSession kept failing, 5 the anchor server refused the scene.");
   CLI11_PARSE(app, argc, argv);
   o.retry_delay = std::chrono::milliseconds(retry_ms);
   if (!o.calibration_out.empty()) {
