@@ -16,6 +16,7 @@
 #include "anchored_episode.hpp"
 #include "episode_json.hpp"
 #include "spacevla/anchor_server/service.hpp"
+#include "spacevla/xr_client/scripted.hpp"
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
 #include "spacevla/sim_backend/expert.hpp"
@@ -99,13 +100,15 @@ struct RayAuthored {
   double deviation_m = 0;
 };
 
-// The XR user's way of authoring: in a scene holding the same table and object at the episode's start
-// pose, ray-cast a grasp anchor onto the affordance (a ray coming in along -approach from 25 cm out)
-// and a place anchor onto the table (straight down onto the place spot). The scene is deleted again:
-// the episode's own scene carries the runner's (explicit, object-relative) anchors.
-std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const std::string& scene_id,
-                                                  const sb::EpisodeInfo& episode,
-                                                  const pj::Isometry3d& T_world_object) {
+// The XR user's way of authoring, through the XR client on the simulated headset (a generated trace,
+// written beside the outputs): in a scene holding the same table and object at the episode's start
+// pose, the controller points a ray in along -approach from 25 cm out at the affordance and selects
+// (grasp anchor), then straight down onto the place spot and selects (place anchor). The scene is
+// deleted again: the episode's own scene carries the runner's (explicit, object-relative) anchors.
+std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const std::string& address,
+                                                  const std::string& token, const std::string& scene_id,
+                                                  const sb::EpisodeInfo& episode, const pj::Isometry3d& T_world_object,
+                                                  const fs::path& out) {
   delete_scene(client, scene_id);
   const v1::CreateSceneRequest create = tabletop_scene_request(scene_id, episode.object, T_world_object);
   client.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
@@ -113,27 +116,32 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
   const pj::Isometry3d T_world_grasp = T_world_object * episode.T_object_grasp;
   const pj::Vector3d p_grasp = T_world_grasp.translation();
   const pj::Vector3d approach = T_world_grasp.linear().col(2);
-  RayAuthored grasp, place;
-  v1::CreateAnchorRequest req;
-  req.set_scene_id(scene_id);
-  req.set_kind(v1::GRASP);
-  req.set_radius_m(episode.anchors.grasp_radius_m);
-  req.set_author("demo (ray)");
-  // Like a controller's ray: in along -approach, straight at the affordance point (a mesh vertex:
-  // the ray scene's watertight traversal must not let it slip between the triangles there).
-  wire::to_proto(pj::Vector3d(p_grasp + 0.25 * approach), req.mutable_ray()->mutable_origin_world());
-  wire::to_proto(pj::Vector3d(-approach), req.mutable_ray()->mutable_direction_world());
-  grasp.anchor = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
-  grasp.p_expected = p_grasp;
-
   const pj::Vector3d p_place(episode.anchors.p_world_place.x(), episode.anchors.p_world_place.y(), sb::kTableTopZ);
-  req.set_kind(v1::PLACE);
-  req.set_radius_m(episode.anchors.place_radius_m);
-  wire::to_proto(pj::Vector3d(p_place + pj::Vector3d(0, 0, 0.6)), req.mutable_ray()->mutable_origin_world());
-  wire::to_proto(pj::Vector3d(0, 0, -1), req.mutable_ray()->mutable_direction_world());
-  place.anchor = client.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
-  place.p_expected = p_place;
+  // Straight at the affordance point (a mesh vertex: the ray scene's watertight traversal must not let
+  // the ray slip between the triangles there), then down onto the spot.
+  const std::vector<xr_client::ScriptedRay> rays{{p_grasp + 0.25 * approach, -approach},
+                                                 {p_place + pj::Vector3d(0, 0, 0.6), pj::Vector3d(0, 0, -1)}};
+  xr_client::AppOptions xr;
+  xr.link.address = address;
+  xr.link.token = token;
+  xr.link.scene_id = scene_id;
+  xr.author = "demo (xr)";
+  xr.radius_m = episode.anchors.grasp_radius_m;
+  xr.place_radius_m = episode.anchors.place_radius_m;
+  xr.quiet = true;
+  std::ostringstream xr_out;
+  const xr_client::RunResult run =
+      xr_client::run_scripted_selection(xr, rays, (out / "headset_trace.txt").string(), xr_out, std::cerr);
   delete_scene(client, scene_id);
+  if (run.exit_code != 0 || run.anchors.size() != 2) {
+    throw std::runtime_error("XR authoring on the simulated headset made " + std::to_string(run.anchors.size()) +
+                             " anchors (exit " + std::to_string(run.exit_code) + "), expected 2");
+  }
+  RayAuthored grasp, place;
+  grasp.anchor = run.anchors[0];
+  grasp.p_expected = p_grasp;
+  place.anchor = run.anchors[1];
+  place.p_expected = p_place;
 
   for (RayAuthored* a : {&grasp, &place}) a->deviation_m = (vec(a->anchor.p_world()) - a->p_expected).norm();
   return {grasp, place};
@@ -271,13 +279,13 @@ int run_demo(const DemoOptions& options) {
                 << options.camera << " camera, " << options.width << "x" << options.height << ", mode "
                 << options.mode << "; expert step " << options.expert_step_m << " m\n";
       marker.begin(episode, sim);
-      authored = author_by_ray(client, "demo_authoring", episode, r.obs.T_world_object);
+      authored = author_by_ray(client, address, options.token, "demo_authoring", episode, r.obs.T_world_object, out);
       for (const auto* a : {&authored.first, &authored.second}) {
         const v1::Anchor& explicit_anchor =
             a->anchor.kind() == v1::GRASP ? marker.grasp_anchor() : marker.place_anchor();
         std::cout << "  " << v1::AnchorKind_Name(a->anchor.kind()) << " anchor " << explicit_anchor.anchor_id()
                   << " on '" << explicit_anchor.parent_object_id() << "' at " << fmt_vec(vec(explicit_anchor.p_world()))
-                  << " r=" << explicit_anchor.radius_m() << " m; authored by ray-cast onto '"
+                  << " r=" << explicit_anchor.radius_m() << " m; authored in XR (simulated headset) onto '"
                   << a->anchor.parent_object_id() << "': " << std::fixed << std::setprecision(1)
                   << 1000 * a->deviation_m << " mm away\n"
                   << std::defaultfloat;

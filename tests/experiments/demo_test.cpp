@@ -75,6 +75,8 @@ TEST(Demo, ExpertEpisodeWithReprojectedMasksVideoAndContactSheet) {
   }
   EXPECT_EQ(s["anchors"]["grasp"]["parent_object_id"], "object");
   EXPECT_EQ(s["anchors"]["place"]["parent_object_id"], "table");
+  // The authoring went through the XR client on the simulated headset: its trace is beside the outputs.
+  EXPECT_TRUE(fs::exists(fs::path(o.out_dir) / "headset_trace.txt"));
 
   // One marked frame per observation (reset + every step), as PNGs of the requested size.
   const int frames = steps + 1;

@@ -1,10 +1,14 @@
 # The XR client application: spacevla_xr_client (the logic, callable in-process by tests and benches)
 # and the spacevla_xr binary. Talks to the runtime only through the OpenXR loader.
-add_library(spacevla_xr_client STATIC src/calibration.cpp src/anchor_link.cpp src/selection.cpp src/app.cpp)
+add_library(spacevla_xr_client STATIC src/calibration.cpp src/anchor_link.cpp src/selection.cpp src/app.cpp
+  src/scripted.cpp)
 target_include_directories(spacevla_xr_client PUBLIC include)
+# The trace format (not the runtime) for the scripted XR user; the manifest it points the loader at.
 target_link_libraries(spacevla_xr_client
   PUBLIC spacevla_protos gRPC::grpc++ Eigen3::Eigen OpenXR::openxr_loader Threads::Threads
-  PRIVATE nlohmann_json::nlohmann_json)
+  PRIVATE nlohmann_json::nlohmann_json spacevla_sim_headset_trace)
+target_compile_definitions(spacevla_xr_client PRIVATE SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
+add_dependencies(spacevla_xr_client sim_headset)
 
 add_executable(spacevla_xr src/main.cpp)
 target_link_libraries(spacevla_xr PRIVATE spacevla_xr_client CLI11::CLI11)

@@ -506,8 +506,10 @@ void XrClientApp::interact(int64_t display_time, FrameReport* report) {
         say("select: " + d.message, Level::kError);
       } else {
         v1::Anchor anchor;
-        const grpc::Status s = link_->create_anchor(d.kind, x.origin_world, x.direction_world, options_.radius_m,
-                                                    options_.author, &anchor);
+        const double radius_m =
+            d.kind == v1::PLACE && options_.place_radius_m > 0.0 ? options_.place_radius_m : options_.radius_m;
+        const grpc::Status s =
+            link_->create_anchor(d.kind, x.origin_world, x.direction_world, radius_m, options_.author, &anchor);
         if (s.ok()) {
           x.selection->made(anchor);
           x.own_ids.insert(anchor.anchor_id());

@@ -30,7 +30,8 @@ namespace spacevla::xr_client {
 struct AppOptions {
   LinkOptions link;
   std::string author = "xr_client";
-  double radius_m = 0.02;
+  double radius_m = 0.02;                      // grasp anchors (and place anchors unless set below)
+  double place_radius_m = 0.0;                 // 0 = radius_m
   std::set<std::string> support_objects{"table"};
   Eigen::Isometry3d T_world_stage = default_T_world_stage();
   int session_attempts = 5;                    // xrCreateSession tries before giving up
