@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
   ::unsetenv("XR_ENABLE_API_LAYERS");  // measure the application as shipped, not the validation layer
 
   std::cerr << "bench_xr: " << frames << " frames at 90 Hz through the simulated headset..." << std::endl;
-  std::vector<double> xr_us;
+  std::vector<double> xr_us, locate_us;
   int hits = 0;
   xr_us.reserve(static_cast<size_t>(frames));
   const auto xr_t0 = std::chrono::steady_clock::now();
@@ -107,7 +107,10 @@ int main(int argc, char** argv) {
   {
     xr::XrClientApp app(options);
     app.on_frame = [&](const xr::FrameReport& f) {
-      if (f.raycast_done) xr_us.push_back(f.locate_raycast_us);
+      if (f.raycast_done) {
+        xr_us.push_back(f.locate_raycast_us);
+        locate_us.push_back(f.locate_us);
+      }
       hits += f.hit ? 1 : 0;
     };
     const xr::RunResult r = app.run();
@@ -140,6 +143,7 @@ int main(int argc, char** argv) {
     }
   }
   std::sort(xr_us.begin(), xr_us.end());
+  std::sort(locate_us.begin(), locate_us.end());
   std::sort(base_us.begin(), base_us.end());
   using bench::percentile;
   const double p99 = percentile(xr_us, 0.99);
@@ -151,6 +155,8 @@ int main(int argc, char** argv) {
                               {"xr_locate_raycast_median_us", percentile(xr_us, 0.5)},
                               {"xr_locate_raycast_p99_us", p99},
                               {"xr_locate_raycast_max_us", xr_us.empty() ? 0.0 : xr_us.back()},
+                              {"xr_locate_only_median_us", percentile(locate_us, 0.5)},
+                              {"xr_locate_only_p99_us", percentile(locate_us, 0.99)},
                               {"baseline_raycast_median_us", percentile(base_us, 0.5)},
                               {"baseline_raycast_p99_us", percentile(base_us, 0.99)},
                               {"ratio_median_vs_baseline", percentile(xr_us, 0.5) / percentile(base_us, 0.5)},

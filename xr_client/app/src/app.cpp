@@ -446,6 +446,7 @@ void XrClientApp::interact(int64_t display_time, FrameReport* report) {
     x.origin_stage = origin_stage;
     x.origin_world = options_.T_world_stage * origin_stage;
     x.direction_world = options_.T_world_stage.linear() * dir_stage;
+    report->locate_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t_start).count();
     std::optional<RayHit> hit;
     // Calibration mode needs no anchor server: the touched positions are all it records.
     const grpc::Status s = options_.calibration_points_world.empty()

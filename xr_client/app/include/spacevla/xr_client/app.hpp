@@ -64,6 +64,7 @@ struct FrameReport {
   std::optional<RayHit> hit;
   Eigen::Vector3d origin_world{0, 0, 0}, direction_world{0, 0, 0};
   double locate_raycast_us = 0.0;  // xrLocateSpace + world mapping + Raycast round trip
+  double locate_us = 0.0;          // the xrLocateSpace + world mapping part alone
   bool raycast_done = false;
 };
 
