@@ -269,8 +269,11 @@ TEST_F(AppTest, SurvivesTheAnchorServerGoingAwayAndComingBack) {
     const double t_s = static_cast<double>(f.frame) / 90.0;
     if (!killed && t_s >= 0.4) {
       killed = true;
-      ASSERT_EQ(app.link().watched().size(), 1u);
-      grasp_id = app.link().watched().begin()->first;
+      const auto stored = server_anchors();
+      ASSERT_EQ(stored.size(), 1u);
+      grasp_id = stored[0].anchor_id();
+      // The watch stream delivers asynchronously: wait until the app's view holds the grasp anchor.
+      ASSERT_TRUE(app.link().wait_watched(grasp_id, true, std::chrono::seconds(20)));
       server_->kill9();
       // The watch stream sees the server go before the next frame casts.
       ASSERT_TRUE(app.link().wait_watched(grasp_id, false, std::chrono::seconds(20)));
