@@ -18,3 +18,10 @@ target_compile_definitions(bench_collect PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA
 add_executable(bench_loop_marks bench_loop_marks.cpp)
 target_link_libraries(bench_loop_marks PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
 target_compile_definitions(bench_loop_marks PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+
+add_executable(bench_xr bench_xr.cpp)
+target_link_libraries(bench_xr PRIVATE spacevla_xr_client spacevla_sim_headset_trace spacevla_anchor_core
+  nlohmann_json::nlohmann_json)
+target_compile_definitions(bench_xr PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}"
+  SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
+add_dependencies(bench_xr sim_headset)
