@@ -76,6 +76,7 @@ struct AnchorEngine::SceneState {
   pj::FixedMaskStore fixed;
   std::vector<uint32_t> runs;
   cv::Mat3b frame;
+  std::vector<float> depth_m;  // the request's observed depth, validated
 
   int index(const std::string& object_id) const { return rays.find(object_id); }
 
@@ -687,6 +688,38 @@ Status decode_frame(const v1::Image& image, int width, int height, cv::Mat3b* fr
   return invalid("rgb.encoding: " + v1::Image::Encoding_Name(image.encoding()) + " is not RAW_RGB8 or PNG");
 }
 
+// Copies the optional observed depth into `depth_m` (camera size, RAW_DEPTH32F), rejecting what
+// would make occlusion meaningless: the wrong size or encoding, NaN, negative or -inf values. 0
+// (unknown) and +inf (nothing seen) are kept: they hide nothing.
+Status decode_depth(const v1::Image& image, int width, int height, std::vector<float>* depth_m) {
+  static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "RAW_DEPTH32F is little-endian float32");
+  if (image.encoding() != v1::Image::RAW_DEPTH32F) {
+    return invalid("depth.encoding: " + v1::Image::Encoding_Name(image.encoding()) + " (" +
+                   std::to_string(image.encoding()) + ") is not RAW_DEPTH32F");
+  }
+  if (image.width() != static_cast<uint32_t>(width) || image.height() != static_cast<uint32_t>(height)) {
+    return invalid("depth: " + std::to_string(image.width()) + "x" + std::to_string(image.height()) +
+                   " does not match camera.intrinsics " + std::to_string(width) + "x" + std::to_string(height));
+  }
+  const size_t n = static_cast<size_t>(width) * height;
+  if (image.data().size() != n * sizeof(float)) {
+    return invalid("depth.data: " + std::to_string(image.data().size()) + " bytes, expected " +
+                   std::to_string(n * sizeof(float)) + " for RAW_DEPTH32F " + std::to_string(width) + "x" +
+                   std::to_string(height));
+  }
+  depth_m->resize(n);
+  std::memcpy(depth_m->data(), image.data().data(), n * sizeof(float));
+  for (size_t i = 0; i < n; ++i) {
+    const float d = (*depth_m)[i];
+    if (d >= 0.0f) continue;  // false for NaN and negatives
+    std::ostringstream msg;
+    msg << "depth.data: pixel (" << i % static_cast<size_t>(width) << ", " << i / static_cast<size_t>(width)
+        << ") is " << d << (std::isnan(d) ? "" : " m") << "; depth must be >= 0 metres (0 = unknown, +inf = nothing seen)";
+    return invalid(msg.str());
+  }
+  return Status::OK;
+}
+
 }  // namespace
 
 Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMasksResponse* out) {
@@ -702,7 +735,17 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (!(std::isfinite(alpha) && alpha > 0.0 && alpha <= 1.0)) {
     return invalid("overlay.alpha: " + std::to_string(req.overlay().alpha()) + " must be in (0, 1]");
   }
+  if (!v1::HiddenPolicy_IsValid(req.hidden())) {
+    return invalid("hidden: " + std::to_string(req.hidden()) + " is not a HiddenPolicy (GHOST, HIDE or SOLID)");
+  }
+  const double depth_tolerance_m = req.depth_tolerance_m() == 0.0 ? pj::kDefaultDepthTolerance_m : req.depth_tolerance_m();
+  if (!(std::isfinite(depth_tolerance_m) && depth_tolerance_m > 0.0 && depth_tolerance_m <= 1.0)) {
+    return invalid("depth_tolerance_m: " + std::to_string(req.depth_tolerance_m()) + " must be in [0, 1] metres");
+  }
   pj::OverlayStyle style;
+  style.hidden = req.hidden() == v1::HIDE ? pj::HiddenPolicy::kHide
+                 : req.hidden() == v1::SOLID ? pj::HiddenPolicy::kSolid
+                                             : pj::HiddenPolicy::kGhost;
   for (const auto& [has, hex, name, rgb] :
        {std::tuple{req.overlay().has_grasp_rgb(), req.overlay().grasp_rgb(), "grasp_rgb", &style.grasp_rgb},
         std::tuple{req.overlay().has_place_rgb(), req.overlay().place_rgb(), "place_rgb", &style.place_rgb}}) {
@@ -723,6 +766,12 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (want_frame) {
     if (Status s = decode_frame(req.rgb(), W, H, &state->frame); !s.ok()) return s;
   }
+  pj::DepthView depth_view;
+  if (req.has_depth()) {
+    if (Status s = decode_depth(req.depth(), W, H, &state->depth_m); !s.ok()) return s;
+    depth_view = pj::DepthView{state->depth_m.data(), W, H, depth_tolerance_m};
+  }
+  const pj::DepthView* depth = req.has_depth() ? &depth_view : nullptr;
   if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
   if (req.recapture_fixed()) state->fixed.clear();
 
@@ -737,13 +786,13 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
       const std::string key = a->anchor_id + size_key;
       mask = state->fixed.find(key);
       if (mask == nullptr) {
-        state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask);
+        state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask, depth);
         state->fixed.store(key, state->mask);
         mask = state->fixed.find(key);
       }
     } else {
       const pj::MaskMode mode = req.mode() == v1::DISK ? pj::MaskMode::kDisk : pj::MaskMode::kDecal;
-      state->renderer.render(state->rays, camera, anchor, mode, &state->mask);
+      state->renderer.render(state->rays, camera, anchor, mode, &state->mask, depth);
     }
 
     v1::AnchorMask* m = out->add_masks();
@@ -759,17 +808,30 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
     m->set_occluded(mask->occluded);
     m->set_visible_fraction(mask->visible_fraction);
     m->set_pixel_count(static_cast<uint32_t>(mask->pixel_count));
-    if (mask->pixel_count > 0) {
+    m->mutable_hidden_bbox()->set_x(static_cast<uint32_t>(mask->hidden_bbox.x));
+    m->mutable_hidden_bbox()->set_y(static_cast<uint32_t>(mask->hidden_bbox.y));
+    m->mutable_hidden_bbox()->set_width(static_cast<uint32_t>(mask->hidden_bbox.width));
+    m->mutable_hidden_bbox()->set_height(static_cast<uint32_t>(mask->hidden_bbox.height));
+    m->set_hidden_pixel_count(static_cast<uint32_t>(mask->hidden_pixel_count));
+    // The visible and the hidden pixels, each over its own tight box.
+    for (const auto& [label, count, box, runs, png] :
+         {std::tuple{pj::kMaskVisible, mask->pixel_count, mask->bbox, m->mutable_rle_runs(), m->mutable_png()},
+          std::tuple{pj::kMaskHidden, mask->hidden_pixel_count, mask->hidden_bbox, m->mutable_hidden_rle_runs(),
+                     m->mutable_hidden_png()}}) {
+      if (count == 0) continue;
       if (req.mask_encoding() == v1::PNG) {
-        const cv::Rect local(mask->bbox.x - mask->roi.x, mask->bbox.y - mask->roi.y, mask->bbox.width, mask->bbox.height);
-        m->set_png(pj::encode_png_gray(mask->roi_mask(local)));
+        const cv::Rect local(box.x - mask->roi.x, box.y - mask->roi.y, box.width, box.height);
+        cv::Mat1b part;
+        cv::compare(mask->roi_mask(local), label, part, cv::CMP_EQ);  // 255 where labelled
+        *png = pj::encode_png_gray(part);
       } else {
-        pj::rle_encode(*mask, &state->runs);
-        m->mutable_rle_runs()->Add(state->runs.begin(), state->runs.end());
+        pj::rle_encode(*mask, &state->runs, label);
+        runs->Add(state->runs.begin(), state->runs.end());
       }
     }
     if (want_frame) {
-      pj::composite(*mask, a->kind == v1::GRASP ? style.grasp_rgb : style.place_rgb, alpha, &state->frame);
+      pj::composite(*mask, a->kind == v1::GRASP ? style.grasp_rgb : style.place_rgb, alpha, style.hidden,
+                    &state->frame);
     }
   }
   out->set_stage(state->stage);

@@ -20,7 +20,8 @@ void reset_mask(const cv::Rect& roi, AnchorMask* out) {
   std::fill_n(out->storage.begin(), needed, uint8_t{0});
   out->bbox = cv::Rect();
   out->pixel_count = 0;
-  out->occluded_pixel_count = 0;
+  out->hidden_bbox = cv::Rect();
+  out->hidden_pixel_count = 0;
   out->occluded = false;
   out->visible_fraction = 0;
 }
@@ -52,20 +53,35 @@ struct BoxAccumulator {
     v1 = std::max(v1, v);
     ++count;
   }
+  cv::Rect box() const { return count ? cv::Rect(u0, v0, u1 - u0 + 1, v1 - v0 + 1) : cv::Rect(); }
   void write(AnchorMask* out) const {
     out->pixel_count = count;
-    out->bbox = count ? cv::Rect(u0, v0, u1 - u0 + 1, v1 - v0 + 1) : cv::Rect();
+    out->bbox = box();
+  }
+  void write_hidden(AnchorMask* out) const {
+    out->hidden_pixel_count = count;
+    out->hidden_bbox = box();
   }
 };
 
 // True when the anchor origin is hidden: something lies on the segment camera -> origin, short of the
 // origin by more than half the radius (the anchor sits on a surface, which must not hide itself).
-bool centre_occluded(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor) {
+// With observed depth: the centre's nearest pixel shows something closer than the centre's depth
+// minus half the radius and the tolerance.
+bool centre_occluded(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, const Vector3d& c_cam,
+                     const Vector2d& centre_px, const DepthView* depth) {
   const Vector3d o = camera.T_world_cam.translation();
   const Vector3d to = anchor.p_world - o;
   const double dist = to.norm();
   const double t_far = dist - 0.5 * anchor.radius_m;
   if (t_far <= 0) return false;
+  if (depth != nullptr) {
+    const int u = static_cast<int>(std::lround(centre_px.x())), v = static_cast<int>(std::lround(centre_px.y()));
+    if (u >= 0 && v >= 0 && u < depth->width && v < depth->height &&
+        depth->hides(u, v, c_cam.z() * (t_far / dist))) {
+      return true;
+    }
+  }
   return scene.cast(o, to / dist, 0.0, t_far).hit;
 }
 
@@ -73,12 +89,21 @@ bool centre_occluded(const RayScene& scene, const Camera& camera, const MaskAnch
 
 bool AnchorMask::on(int u, int v) const {
   if (!roi.contains(cv::Point(u, v))) return false;
-  return roi_mask(v - roi.y, u - roi.x) != 0;
+  return roi_mask(v - roi.y, u - roi.x) == kMaskVisible;
 }
 
-cv::Mat1b AnchorMask::full_frame(int width, int height) const {
+bool AnchorMask::hidden(int u, int v) const {
+  if (!roi.contains(cv::Point(u, v))) return false;
+  return roi_mask(v - roi.y, u - roi.x) == kMaskHidden;
+}
+
+cv::Mat1b AnchorMask::full_frame(int width, int height, uint8_t label) const {
   cv::Mat1b full(height, width, uint8_t{0});
-  if (roi.area() > 0) roi_mask.copyTo(full(roi));
+  if (roi.area() > 0) {
+    cv::Mat1b part;
+    cv::compare(roi_mask, label, part, cv::CMP_EQ);
+    part.copyTo(full(roi));
+  }
   return full;
 }
 
@@ -133,24 +158,20 @@ void MaskRenderer::prepare(const Camera& camera) {
 }
 
 void MaskRenderer::render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
-                          AnchorMask* out) {
+                          AnchorMask* out, const DepthView* depth) {
   prepare(camera);
   const Vector3d c_cam = camera.T_world_cam.inverse() * anchor.p_world;
   out->centre_in_front = c_cam.z() > 0;
   if (out->centre_in_front) camera.project_cam(c_cam, &out->centre_px);
+  const bool hidden = out->centre_in_front && centre_occluded(scene, camera, anchor, c_cam, out->centre_px, depth);
   if (mode == MaskMode::kDisk) {
-    const bool hidden = out->centre_in_front && centre_occluded(scene, camera, anchor);
-    if (hidden) {
-      reset_mask(cv::Rect(), out);
-    } else {
-      disk(camera, c_cam, anchor, out);
-    }
-    out->occluded = hidden;
-    out->visible_fraction = out->pixel_count > 0 ? 1.0 : 0.0;
-    return;
+    disk(camera, c_cam, anchor, hidden, depth, out);
+  } else {
+    decal(scene, camera, c_cam, anchor, depth, out);
   }
-  decal(scene, camera, c_cam, anchor, out);
-  out->occluded = out->centre_in_front && centre_occluded(scene, camera, anchor);
+  out->occluded = hidden;
+  const int total = out->pixel_count + out->hidden_pixel_count;
+  out->visible_fraction = total > 0 ? static_cast<double>(out->pixel_count) / total : 0.0;
 }
 
 void MaskRenderer::row_intervals(const Camera& camera, const Vector3d& c_cam, double radius_m, const cv::Rect& roi) {
@@ -183,7 +204,7 @@ void MaskRenderer::row_intervals(const Camera& camera, const Vector3d& c_cam, do
 }
 
 void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam,
-                         const MaskAnchor& anchor, AnchorMask* out) {
+                         const MaskAnchor& anchor, const DepthView* depth, AnchorMask* out) {
   const cv::Rect roi = projected_sphere_roi(camera, c_cam, anchor.radius_m);
   reset_mask(roi, out);
   if (roi.area() == 0) return;
@@ -222,7 +243,7 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
     packet.ray.id[l] = static_cast<unsigned>(l);
     packet.ray.flags[l] = 0;
   }
-  BoxAccumulator box;
+  BoxAccumulator box, hidden_box;
   size_t n_second = 0;  // rays whose first hit is in front of the sphere: is a decal hidden behind?
   const int u_end = roi.x + roi.width, v_end = roi.y + roi.height;
   for (int ty = roi.y; ty < v_end; ty += kTile) {
@@ -283,12 +304,16 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
         const Eigen::Vector3f p = o_world + t * dir;
         const int u = tx + (l & 3), v = ty + (l >> 2);
         if ((p - c_world).squaredNorm() <= r2) {
-          out->storage[static_cast<size_t>((v - roi.y) * roi.width + (u - roi.x))] = 255;
-          box.add(u, v);
+          // On the patch. dz is the camera-frame direction's z: t * dz is the optical-axis depth.
+          const bool seen = depth == nullptr || !depth->hides(u, v, static_cast<double>(t * dz[l]));
+          out->storage[static_cast<size_t>((v - roi.y) * roi.width + (u - roi.x))] = seen ? kMaskVisible : kMaskHidden;
+          (seen ? box : hidden_box).add(u, v);
         } else if (t < t_enter[l]) {
-          // Something in front of the sphere: re-trace the ray's stretch inside the sphere to learn
-          // whether a decal pixel is hidden there (rare; batched as one stream below).
-          init_ray(&rays_[n_second++], o_world, dir, std::max(0.0f, t_enter[l]), t_exit[l] * (1.0f + 1e-5f));
+          // Something in front of the sphere: re-trace the ray's stretch inside the sphere to find the
+          // patch behind it, if any (rare; batched as one stream below). The pixel goes in the ray's id.
+          RTCRayHit& second = rays_[n_second++];
+          init_ray(&second, o_world, dir, std::max(0.0f, t_enter[l]), t_exit[l] * (1.0f + 1e-5f));
+          second.ray.id = static_cast<unsigned>((v - roi.y) * roi.width + (u - roi.x));
         }
       }
     }
@@ -300,14 +325,17 @@ void MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
       const RTCRayHit& rh = rays_[i];
       if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
       const Eigen::Vector3f p = o_world + rh.ray.tfar * Eigen::Vector3f(rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
-      if ((p - c_world).squaredNorm() <= r2) ++out->occluded_pixel_count;
+      if ((p - c_world).squaredNorm() > r2) continue;
+      out->storage[rh.ray.id] = kMaskHidden;
+      hidden_box.add(roi.x + static_cast<int>(rh.ray.id % static_cast<unsigned>(roi.width)),
+                     roi.y + static_cast<int>(rh.ray.id / static_cast<unsigned>(roi.width)));
     }
   }
-  const int total = out->pixel_count + out->occluded_pixel_count;
-  out->visible_fraction = total > 0 ? static_cast<double>(out->pixel_count) / total : 0.0;
+  hidden_box.write_hidden(out);
 }
 
-void MaskRenderer::disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, AnchorMask* out) {
+void MaskRenderer::disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, bool centre_hidden,
+                        const DepthView* depth, AnchorMask* out) {
   const cv::Rect roi = out->centre_in_front ? projected_sphere_roi(camera, c_cam, anchor.radius_m) : cv::Rect();
   reset_mask(roi, out);
   if (roi.area() == 0) return;
@@ -331,16 +359,19 @@ void MaskRenderer::disk(const Camera& camera, const Vector3d& c_cam, const MaskA
     radius_px = sum / kSilhouetteSamples;
   }
   const double r2 = radius_px * radius_px;
-  BoxAccumulator box;
+  const double z_front_m = c_cam.z() - anchor.radius_m;  // the sphere's front along the optical axis
+  BoxAccumulator box, hidden_box;
   for (int v = roi.y; v < roi.y + roi.height; ++v) {
     for (int u = roi.x; u < roi.x + roi.width; ++u) {
       const double du = u - out->centre_px.x(), dv = v - out->centre_px.y();
       if (du * du + dv * dv > r2) continue;
-      out->roi_mask(v - roi.y, u - roi.x) = 255;
-      box.add(u, v);
+      const bool seen = !centre_hidden && (depth == nullptr || !depth->hides(u, v, z_front_m));
+      out->roi_mask(v - roi.y, u - roi.x) = seen ? kMaskVisible : kMaskHidden;
+      (seen ? box : hidden_box).add(u, v);
     }
   }
   box.write(out);
+  hidden_box.write_hidden(out);
 }
 
 void MaskRenderer::depth_pass(const RayScene& scene, const Camera& camera) {
@@ -376,7 +407,7 @@ void MaskRenderer::decal_from_depth_pass(const Camera& camera, const MaskAnchor&
     for (int u = 0; u < W; ++u) {
       const size_t i = static_cast<size_t>(v) * W + u;
       if (depth_hit_[i] && (depth_points_[i] - c).squaredNorm() <= r2) {
-        out->storage[i] = 255;
+        out->storage[i] = kMaskVisible;
         box.add(u, v);
       }
     }

@@ -38,13 +38,26 @@ void expect_consistent(const AnchorMask& m, const Camera& cam, const std::string
   if (m.pixel_count > 0) cv::findNonZero(full, on);
   const cv::Rect tight = on.empty() ? cv::Rect() : cv::boundingRect(on);
   EXPECT_EQ(tight, m.bbox) << what;
+  // The hidden pixels likewise.
+  const cv::Mat1b hidden = m.full_frame(W, H, kMaskHidden);
+  EXPECT_EQ(cv::countNonZero(hidden), m.hidden_pixel_count) << what;
+  std::vector<cv::Point> hid;
+  if (m.hidden_pixel_count > 0) cv::findNonZero(hidden, hid);
+  EXPECT_EQ(hid.empty() ? cv::Rect() : cv::boundingRect(hid), m.hidden_bbox) << what;
+  const int total = m.pixel_count + m.hidden_pixel_count;
+  EXPECT_DOUBLE_EQ(m.visible_fraction, total ? static_cast<double>(m.pixel_count) / total : 0.0) << what;
   int bad_values = 0, on_disagrees = 0;
   for (int v = -1; v <= H; ++v) {
     for (int u = -1; u <= W; ++u) {
       const bool inside = u >= 0 && v >= 0 && u < W && v < H;
-      const uint8_t f = inside ? full(v, u) : 0;
-      bad_values += f != 0 && f != 255;
+      const uint8_t f = inside ? full(v, u) : 0, h = inside ? hidden(v, u) : 0;
+      bad_values += (f != 0 && f != 255) || (f != 0 && h != 0);
+      if (m.roi.contains(cv::Point(u, v))) {
+        const uint8_t label = m.roi_mask(v - m.roi.y, u - m.roi.x);
+        bad_values += label != kMaskOff && label != kMaskHidden && label != kMaskVisible;
+      }
       on_disagrees += m.on(u, v) != (f != 0);
+      on_disagrees += m.hidden(u, v) != (h != 0);
     }
   }
   EXPECT_EQ(bad_values, 0) << what;
@@ -65,6 +78,7 @@ struct Comparison {
   int ambiguous = 0;    // pixels in a boundary band (not judged)
   int truth_on = 0;     // judged on pixels
   int truth_hidden = 0; // judged pixels where the plane is within r but an occluder is in front
+  int hidden_mismatches = 0;  // judged pixels where mask.hidden() disagrees with that
   std::string first_mismatch;
 };
 
@@ -111,7 +125,9 @@ Comparison compare_decal(const Camera& cam, const Plane& plane, const std::vecto
         continue;
       }
       out.truth_on += truth;
-      out.truth_hidden += plane_within && tb < tp;
+      const bool truth_hidden = !truth && plane_within && tb < tp;
+      out.truth_hidden += truth_hidden;
+      out.hidden_mismatches += truth_hidden != mask.hidden(u, v);
       if (truth != mask.on(u, v)) {
         if (out.mismatches == 0) {
           out.first_mismatch = "pixel (" + std::to_string(u) + ", " + std::to_string(v) + ") truth " +
@@ -177,7 +193,7 @@ TEST(MaskDecal, PlaneMatchesAnalyticTruthOnAnOrbit) {
     EXPECT_LE(std::abs(cmp.truth_on - mask.pixel_count), cmp.ambiguous) << what;
     EXPECT_FALSE(mask.occluded) << what;
     EXPECT_TRUE(mask.centre_in_front);
-    EXPECT_EQ(mask.occluded_pixel_count, 0) << what;
+    EXPECT_EQ(mask.hidden_pixel_count, 0) << what;
     if (mask.pixel_count > 0) {
       EXPECT_DOUBLE_EQ(mask.visible_fraction, 1.0);
     }
@@ -253,13 +269,14 @@ TEST(MaskDecal, OccluderHidesPartOfTheDecal) {
       expect_consistent(mask, cam, what);
       const Comparison cmp = compare_decal(cam, ps.plane, {occ}, ps.anchor, mask);
       EXPECT_EQ(cmp.mismatches, 0) << what << ": " << cmp.first_mismatch;
+      EXPECT_EQ(cmp.hidden_mismatches, 0) << what;
       EXPECT_GT(cmp.truth_hidden, 10) << what;
-      EXPECT_GT(mask.occluded_pixel_count, 0) << what;
-      EXPECT_LE(std::abs(mask.occluded_pixel_count - cmp.truth_hidden), cmp.ambiguous) << what;
+      EXPECT_GT(mask.hidden_pixel_count, 0) << what;
+      EXPECT_LE(std::abs(mask.hidden_pixel_count - cmp.truth_hidden), cmp.ambiguous) << what;
       EXPECT_GT(mask.visible_fraction, 0.0) << what;
       EXPECT_LT(mask.visible_fraction, 1.0) << what;
       EXPECT_NEAR(mask.visible_fraction,
-                  static_cast<double>(mask.pixel_count) / (mask.pixel_count + mask.occluded_pixel_count), 1e-12);
+                  static_cast<double>(mask.pixel_count) / (mask.pixel_count + mask.hidden_pixel_count), 1e-12);
       EXPECT_EQ(mask.occluded, frac < 0) << what;
       // No on pixel lies on the occluder: every on pixel's first hit is the plane.
       const Vector3d o = cam.T_world_cam.translation();
@@ -272,6 +289,77 @@ TEST(MaskDecal, OccluderHidesPartOfTheDecal) {
           }
     }
   }
+}
+
+// The camera's observed depth of a plane + boxes scene: metres along the optical axis of each
+// pixel's exact ray, +inf where nothing is hit.
+std::vector<float> analytic_depth(const Camera& cam, const Plane& plane, const std::vector<Box>& boxes) {
+  const Vector3d o = cam.T_world_cam.translation();
+  const Vector3d n = plane.T_world_plane.linear().col(2);
+  const Isometry3d T_plane_world = plane.T_world_plane.inverse();
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<float> depth(static_cast<size_t>(cam.intrinsics.width) * cam.intrinsics.height);
+  for (int v = 0; v < cam.intrinsics.height; ++v) {
+    for (int u = 0; u < cam.intrinsics.width; ++u) {
+      const Vector3d d = cam.ray_world(Vector2d(u, v));
+      double t = testing::ray_plane(o, d, plane.T_world_plane.translation(), n);
+      if (t < inf) {
+        const Vector3d q = T_plane_world * (o + t * d);
+        if (std::abs(q.x()) > plane.half || std::abs(q.y()) > plane.half) t = inf;
+      }
+      for (const Box& b : boxes) t = std::min(t, testing::ray_box(o, d, b.T_world_box, b.lo, b.hi));
+      const double z = (cam.T_world_cam.linear().transpose() * d).z();  // optical-axis component
+      depth[static_cast<size_t>(v) * cam.intrinsics.width + u] = static_cast<float>(t * z);
+    }
+  }
+  return depth;
+}
+
+// The occluder of OccluderHidesPartOfTheDecal, seen only through the observed depth (the ray scene
+// holds the plane alone, as the server's holds no robot arm): the same visible and hidden pixels.
+TEST(MaskDecal, ObservedDepthHidesLikeGeometry) {
+  const PlaneScene ps;
+  RayScene scene;
+  scene.add_object("plane", share(make_plane(static_cast<float>(ps.plane.half))), ps.plane.T_world_plane);
+  scene.commit();
+  MaskRenderer renderer;
+  AnchorMask mask;
+  std::mt19937_64 rng(3);
+  int hidden_total = 0;
+  for (int i = 0; i < 8; ++i) {
+    const double dist = uniform(rng, 0.5, 1.0);
+    Camera cam = pinhole(160, 120, 140, ps.orbit(dist, uniform(rng, 0.6, 1.3), 0.8 * i, Vector2d(0.02, -0.01)));
+    if (i % 2) cam.distortion = Distortion{-0.2, 0.05, 0.001, 0.002, 0.0};
+    for (double frac : {0.35, -0.3}) {
+      const Box occ = occluder_for(cam, ps.anchor, frac);
+      const std::vector<float> depth = analytic_depth(cam, ps.plane, {occ});
+      const DepthView view{depth.data(), cam.intrinsics.width, cam.intrinsics.height};
+      renderer.render(scene, cam, ps.anchor, MaskMode::kDecal, &mask, &view);
+      const std::string what = "depth frame " + std::to_string(i) + " frac " + std::to_string(frac);
+      expect_consistent(mask, cam, what);
+      const Comparison cmp = compare_decal(cam, ps.plane, {occ}, ps.anchor, mask);
+      EXPECT_EQ(cmp.mismatches, 0) << what << ": " << cmp.first_mismatch;
+      EXPECT_EQ(cmp.hidden_mismatches, 0) << what;
+      EXPECT_GT(mask.hidden_pixel_count, 10) << what;
+      EXPECT_EQ(mask.occluded, frac < 0) << what;
+      hidden_total += mask.hidden_pixel_count;
+
+      // Depth of the plane itself, or of anything within the tolerance in front of it, or unknown
+      // (0), or nothing seen (+inf), hides nothing.
+      std::vector<float> plane_only = analytic_depth(cam, ps.plane, {});
+      for (size_t k = 0; k < plane_only.size(); ++k) {
+        plane_only[k] = k % 3 == 0 ? 0.0f : k % 3 == 1 ? plane_only[k] - 0.008f : std::numeric_limits<float>::infinity();
+      }
+      const DepthView near{plane_only.data(), cam.intrinsics.width, cam.intrinsics.height};
+      AnchorMask clear, reference;
+      renderer.render(scene, cam, ps.anchor, MaskMode::kDecal, &reference);
+      renderer.render(scene, cam, ps.anchor, MaskMode::kDecal, &clear, &near);
+      EXPECT_EQ(clear.hidden_pixel_count, 0) << what;
+      EXPECT_EQ(clear.pixel_count, reference.pixel_count) << what;
+      EXPECT_FALSE(clear.occluded) << what;
+    }
+  }
+  EXPECT_GT(hidden_total, 16 * 10);
 }
 
 TEST(MaskDecal, EdgeCasesBehindOutOfViewAndInside) {
@@ -635,7 +723,7 @@ TEST(MaskDisk, HiddenEntirelyWhenTheCentreIsOccluded) {
     AnchorMask decal;
     renderer.render(scene, cam, a, MaskMode::kDecal, &decal);
     EXPECT_FALSE(decal.occluded);
-    EXPECT_GT(decal.occluded_pixel_count, 0);
+    EXPECT_GT(decal.hidden_pixel_count, 0);
     EXPECT_LT(decal.pixel_count, full_count);
   }
   {
@@ -660,6 +748,49 @@ TEST(MaskDisk, HiddenEntirelyWhenTheCentreIsOccluded) {
 }
 
 // ---- FIXED ---------------------------------------------------------------------------------------
+
+// DISK with observed depth: a blocker seen only in the depth hides the disk pixels behind it, and
+// a blocker over the centre hides the whole disk (hidden, not dropped: the ghost still shows it).
+TEST(MaskDisk, ObservedDepthHidesItsPixels) {
+  MaskRenderer renderer;
+  const Camera cam = pinhole(320, 240, 200);
+  MaskAnchor a;
+  a.p_world = Vector3d(0, 0, 1.0);
+  a.radius_m = 0.05;
+  const Box wall{make_pose(Vector3d(0, 0, 1.0), Quaterniond::Identity()), Vector3d(-1, -1, 0), Vector3d(1, 1, 0.02)};
+  RayScene scene;
+  scene.add_object("wall", box_mesh(wall), wall.T_world_box);
+  scene.commit();
+  AnchorMask plain;
+  renderer.render(scene, cam, a, MaskMode::kDisk, &plain);
+  ASSERT_GT(plain.pixel_count, 250);
+  // Right half (u > cx + 3) at 0.5 m: in front of the disk.
+  std::vector<float> depth(320 * 240, 1.0f);
+  for (int v = 0; v < 240; ++v)
+    for (int u = 163; u < 320; ++u) depth[static_cast<size_t>(v) * 320 + u] = 0.5f;
+  DepthView view{depth.data(), 320, 240};
+  AnchorMask mask;
+  renderer.render(scene, cam, a, MaskMode::kDisk, &mask, &view);
+  expect_consistent(mask, cam, "disk half behind depth");
+  EXPECT_FALSE(mask.occluded);
+  EXPECT_EQ(mask.pixel_count + mask.hidden_pixel_count, plain.pixel_count);
+  EXPECT_GT(mask.hidden_pixel_count, plain.pixel_count / 4);
+  EXPECT_GT(mask.pixel_count, plain.pixel_count / 2);
+  for (int v = 0; v < 240; ++v) {
+    for (int u = 0; u < 320; ++u) {
+      if (plain.on(u, v)) {
+        EXPECT_EQ(mask.hidden(u, v), u >= 163) << u << "," << v;
+      }
+    }
+  }
+  // Everything at 0.5 m: the centre is hidden, so is every pixel.
+  std::fill(depth.begin(), depth.end(), 0.5f);
+  renderer.render(scene, cam, a, MaskMode::kDisk, &mask, &view);
+  EXPECT_TRUE(mask.occluded);
+  EXPECT_EQ(mask.pixel_count, 0);
+  EXPECT_EQ(mask.hidden_pixel_count, plain.pixel_count);
+  EXPECT_EQ(mask.visible_fraction, 0.0);
+}
 
 TEST(FixedMaskStore, StoresAnIndependentDeepCopy) {
   const PlaneScene ps;
@@ -689,7 +820,7 @@ TEST(FixedMaskStore, StoresAnIndependentDeepCopy) {
     EXPECT_EQ(m.roi, fields.roi) << what;
     EXPECT_EQ(m.bbox, fields.bbox) << what;
     EXPECT_EQ(m.pixel_count, fields.pixel_count) << what;
-    EXPECT_EQ(m.occluded_pixel_count, fields.occluded_pixel_count) << what;
+    EXPECT_EQ(m.hidden_pixel_count, fields.hidden_pixel_count) << what;
     EXPECT_EQ(m.centre_px, fields.centre_px) << what;
     EXPECT_EQ(m.occluded, fields.occluded) << what;
     EXPECT_EQ(m.visible_fraction, fields.visible_fraction) << what;

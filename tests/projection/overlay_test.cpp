@@ -55,6 +55,89 @@ cv::Mat3b random_image(std::mt19937_64& rng, int W, int H) {
   return img;
 }
 
+// A 20x20 visible square beside a 20x20 hidden square (touching along u = 30), in a 64x40 image.
+AnchorMask half_hidden_mask() {
+  AnchorMask m;
+  m.roi = cv::Rect(5, 5, 50, 30);
+  m.storage.assign(static_cast<size_t>(m.roi.area()), kMaskOff);
+  m.roi_mask = cv::Mat1b(m.roi.height, m.roi.width, m.storage.data());
+  for (int v = 10; v < 30; ++v) {
+    for (int u = 10; u < 30; ++u) m.roi_mask(v - 5, u - 5) = kMaskVisible;
+    for (int u = 30; u < 50; ++u) m.roi_mask(v - 5, u - 5) = kMaskHidden;
+  }
+  m.pixel_count = m.hidden_pixel_count = 400;
+  m.bbox = cv::Rect(10, 10, 20, 20);
+  m.hidden_bbox = cv::Rect(30, 10, 20, 20);
+  m.visible_fraction = 0.5;
+  return m;
+}
+
+TEST(Overlay, HiddenPolicyGhostHideSolid) {
+  const AnchorMask m = half_hidden_mask();
+  const cv::Vec3b grey(100, 100, 100), green(0, 255, 0);
+  const cv::Mat3b base(40, 64, grey);
+  auto blended = [&](double a) {  // the 8-bit blend of grey and green at weight a
+    const int ai = static_cast<int>(a * 256.0 + 0.5);
+    cv::Vec3b out;
+    for (int k = 0; k < 3; ++k) out[k] = static_cast<uint8_t>((grey[k] * (256 - ai) + green[k] * ai + 128) >> 8);
+    return out;
+  };
+  const cv::Vec3b full = blended(0.5), faint = blended(0.5 * kGhostFill);
+  for (HiddenPolicy policy : {HiddenPolicy::kGhost, HiddenPolicy::kHide, HiddenPolicy::kSolid}) {
+    cv::Mat3b img = base.clone();
+    composite(m, green, 0.5, policy, &img);
+    int stripes = 0, fills = 0, outline_ok = 0;
+    for (int v = 0; v < 40; ++v) {
+      for (int u = 0; u < 64; ++u) {
+        const cv::Vec3b px = img(v, u);
+        if (m.on(u, v)) {
+          ASSERT_EQ(px, full) << u << "," << v;  // the visible part never changes with the policy
+        } else if (!m.hidden(u, v)) {
+          ASSERT_EQ(px, grey) << u << "," << v;  // nothing outside the footprint
+        } else if (policy == HiddenPolicy::kHide) {
+          ASSERT_EQ(px, grey) << u << "," << v;
+        } else if (policy == HiddenPolicy::kSolid) {
+          ASSERT_EQ(px, full) << u << "," << v;
+        } else {
+          const bool outline = v == 10 || v == 29 || u == 49;  // u == 30 borders the visible part
+          const bool stripe = (u + v) % kGhostHatchPeriod < kGhostHatchWidth;
+          ASSERT_EQ(px, outline || stripe ? full : faint) << u << "," << v;
+          stripes += !outline && stripe;
+          fills += !outline && !stripe;
+          outline_ok += outline;
+        }
+      }
+    }
+    if (policy == HiddenPolicy::kGhost) {
+      EXPECT_GT(stripes, 100);
+      EXPECT_GT(fills, 100);
+      EXPECT_EQ(outline_ok, 20 + 20 + 18);
+    }
+  }
+  // Only hidden pixels (the anchor entirely behind something): GHOST still draws them.
+  AnchorMask hidden_only = half_hidden_mask();
+  for (uint8_t& label : hidden_only.storage) label = label == kMaskVisible ? kMaskOff : label;
+  hidden_only.pixel_count = 0;
+  hidden_only.bbox = cv::Rect();
+  cv::Mat3b img = base.clone();
+  composite(hidden_only, green, 0.5, HiddenPolicy::kGhost, &img);
+  EXPECT_EQ(img(10, 30), full);  // outline corner
+  EXPECT_EQ(img(20, 20), grey);  // where the visible part was
+}
+
+TEST(Overlay, RleOfVisibleAndHiddenPixelsRoundTrips) {
+  const AnchorMask m = half_hidden_mask();
+  std::vector<uint32_t> runs;
+  rle_encode(m, &runs, kMaskVisible);
+  EXPECT_EQ(cv::countNonZero(rle_decode(m.bbox, runs)), 400);
+  rle_encode(m, &runs, kMaskHidden);
+  const cv::Mat1b hidden = rle_decode(m.hidden_bbox, runs);
+  EXPECT_EQ(cv::countNonZero(hidden), 400);
+  cv::Mat1b expected;
+  cv::compare(m.roi_mask(cv::Rect(25, 5, 20, 20)), kMaskHidden, expected, cv::CMP_EQ);
+  EXPECT_EQ(cv::countNonZero(hidden != expected), 0);
+}
+
 TEST(Overlay, CompositeChangesOnlyMaskPixelsWithTheAlphaBlend) {
   std::mt19937_64 rng(1);
   const int W = 61, H = 47;

@@ -6,11 +6,25 @@
 //   DISK   a screen-space disk at the projected anchor centre with the sphere's projected radius,
 //          hidden entirely when the centre is occluded.
 //   FIXED  the paper's prototype: a DECAL mask captured once (FixedMaskStore) and never re-projected.
+//
+// Visible and hidden pixels. An anchor's surface patch is the part of the ray scene's surfaces that
+// lies within radius_m of the anchor point (the surfaces DECAL paints). A pixel belongs to the
+// anchor's footprint iff its camera ray meets that patch; the point it shows is the patch's nearest
+// point along the ray. The pixel is VISIBLE when that point is the first thing the camera sees, and
+// HIDDEN when something lies in front of it: other ray-scene geometry (found exactly, by tracing on
+// from the sphere's entry point: the patch behind the first hit), or, when the caller passes the
+// camera's observed depth (DepthView), anything the camera saw more than tolerance_m closer along the
+// optical axis than the patch point (the robot arm, a hand, clutter: whatever the ray scene lacks).
+// The patch is taken on any ray-scene object, not only the anchor's parent, because the visible
+// decal is defined that way too: the hidden part is exactly what the decal would be with the
+// occluders removed. DISK: every disk pixel is hidden when the centre is occluded, and a pixel is
+// hidden by depth when the camera saw something closer than the sphere's front (centre depth - r).
 #pragma once
 
 #include <embree3/rtcore.h>
 
 #include <cmath>
+#include <cstdint>
 #include <map>
 #include <opencv2/core.hpp>
 #include <string>
@@ -23,6 +37,33 @@ namespace spacevla::projection {
 
 enum class MaskMode { kDecal, kDisk, kFixed };
 
+// Labels of AnchorMask::roi_mask.
+inline constexpr uint8_t kMaskOff = 0;
+inline constexpr uint8_t kMaskHidden = 128;   // in the footprint, behind something the camera sees
+inline constexpr uint8_t kMaskVisible = 255;  // in the footprint and seen directly
+
+// Observed depth, depth 0.01 m in front of the anchor surface still counts as seeing the surface:
+// simulated depth agrees with the ray scene to float precision, and a gripper pad touching the
+// surface should not hide the anchor it is grasping; consumer RGB-D cameras are noisier (about 1 %
+// of the range) and may ask for more (RenderMasksRequest.depth_tolerance_m).
+inline constexpr double kDefaultDepthTolerance_m = 0.01;
+
+// An observed depth image aligned with the camera's pixels: width x height floats, row-major,
+// top-left origin, metres along the optical axis (z of the OpenCV optical frame). 0 and +inf mean
+// "nothing known / nothing seen": they hide nothing. The caller validates values (finite or +inf,
+// >= 0); the renderer only reads.
+struct DepthView {
+  const float* depth_m = nullptr;
+  int width = 0, height = 0;
+  double tolerance_m = kDefaultDepthTolerance_m;
+
+  // True when the camera saw something at pixel (u, v) closer than z_m - tolerance_m.
+  bool hides(int u, int v, double z_m) const {
+    const float d = depth_m[static_cast<size_t>(v) * width + u];
+    return d > 0.0f && d < z_m - tolerance_m;  // +inf and 0 fail the test
+  }
+};
+
 // A sphere of radius_m around an anchor origin, both in the world frame at this step.
 struct MaskAnchor {
   Vector3d p_world = Vector3d::Zero();
@@ -34,18 +75,21 @@ struct MaskAnchor {
 // a mask has seen its largest region.
 struct AnchorMask {
   cv::Rect roi;             // traced region, clipped to the image
-  cv::Mat1b roi_mask;       // roi.size(), 255 = on, 0 = off; a view into `storage`
-  cv::Rect bbox;            // tight box of the on pixels, image coordinates; empty when none
-  int pixel_count = 0;      // on pixels
-  int occluded_pixel_count = 0;  // DECAL: decal pixels hidden behind other geometry
+  cv::Mat1b roi_mask;       // roi.size(), kMaskVisible / kMaskHidden / kMaskOff; a view into `storage`
+  cv::Rect bbox;            // tight box of the visible ("on") pixels, image coordinates; empty when none
+  int pixel_count = 0;      // visible pixels
+  cv::Rect hidden_bbox;     // tight box of the hidden pixels; empty when none
+  int hidden_pixel_count = 0;  // footprint pixels hidden behind other geometry or observed depth
   Vector2d centre_px = Vector2d::Zero();  // projected anchor origin (valid when centre_in_front)
   bool centre_in_front = false;
-  bool occluded = false;    // the anchor origin is hidden by other geometry
-  double visible_fraction = 0;   // DECAL: on / (on + occluded pixels); DISK: 0 or 1
+  bool occluded = false;    // the anchor origin is hidden (ray scene, or observed depth at its pixel)
+  double visible_fraction = 0;   // visible / (visible + hidden) pixels; 0 when both are 0
   std::vector<uint8_t> storage;
 
-  bool on(int u, int v) const;              // image coordinates; false outside roi
-  cv::Mat1b full_frame(int width, int height) const;  // allocates: for tests and tools
+  bool on(int u, int v) const;              // visible; image coordinates; false outside roi
+  bool hidden(int u, int v) const;          // hidden; image coordinates; false outside roi
+  // 255 where the label is `label`, else 0. Allocates: for tests and tools.
+  cv::Mat1b full_frame(int width, int height, uint8_t label = kMaskVisible) const;
   AnchorMask clone() const;                 // deep copy with its own storage
 };
 
@@ -53,8 +97,9 @@ struct AnchorMask {
 class MaskRenderer {
  public:
   // DECAL or DISK (FIXED is DECAL captured once: see FixedMaskStore). `scene` must be committed.
+  // `depth` (optional, of the camera's size) adds the observed occluders.
   void render(const RayScene& scene, const Camera& camera, const MaskAnchor& anchor, MaskMode mode,
-              AnchorMask* out);
+              AnchorMask* out, const DepthView* depth = nullptr);
 
   // The naive baseline, for benchmarks and cross-checks: a full-frame first-hit depth pass, then the
   // same per-pixel DECAL test for any number of anchors.
@@ -63,9 +108,10 @@ class MaskRenderer {
 
  private:
   void decal(const RayScene& scene, const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor,
-             AnchorMask* out);
+             const DepthView* depth, AnchorMask* out);
   void row_intervals(const Camera& camera, const Vector3d& c_cam, double radius_m, const cv::Rect& roi);
-  void disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, AnchorMask* out);
+  void disk(const Camera& camera, const Vector3d& c_cam, const MaskAnchor& anchor, bool centre_hidden,
+            const DepthView* depth, AnchorMask* out);
   // Per-call camera set-up for direction(): the ray table for distorted cameras, pinhole constants
   // otherwise.
   void prepare(const Camera& camera);
