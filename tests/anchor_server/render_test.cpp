@@ -13,15 +13,18 @@
 namespace spacevla::anchor_server::testing {
 namespace {
 
-// Decodes an AnchorMask (RLE or PNG) into a full-frame mask (255 = on), checking the encoding's own
-// invariants on the way.
-cv::Mat1b full_frame(const v1::AnchorMask& m, int width, int height) {
+// Decodes an AnchorMask's visible pixels (or, with hidden, its hidden pixels), RLE or PNG, into a
+// full-frame mask (255 = on), checking the encoding's own invariants on the way.
+cv::Mat1b full_frame(const v1::AnchorMask& m, int width, int height, bool hidden = false) {
   cv::Mat1b frame(height, width, uint8_t{0});
-  const v1::PixelBox& b = m.bbox();
-  if (m.pixel_count() == 0) {
+  const v1::PixelBox& b = hidden ? m.hidden_bbox() : m.bbox();
+  const uint32_t count = hidden ? m.hidden_pixel_count() : m.pixel_count();
+  const auto& rle_runs = hidden ? m.hidden_rle_runs() : m.rle_runs();
+  const std::string& png = hidden ? m.hidden_png() : m.png();
+  if (count == 0) {
     EXPECT_EQ(b.width() * b.height(), 0u);
-    EXPECT_EQ(m.rle_runs_size(), 0);
-    EXPECT_TRUE(m.png().empty());
+    EXPECT_EQ(rle_runs.size(), 0);
+    EXPECT_TRUE(png.empty());
     return frame;
   }
   EXPECT_LE(b.x() + b.width(), static_cast<uint32_t>(width));
@@ -30,8 +33,8 @@ cv::Mat1b full_frame(const v1::AnchorMask& m, int width, int height) {
     return frame;
   }
   cv::Mat1b box = frame(cv::Rect(b.x(), b.y(), b.width(), b.height()));
-  if (!m.png().empty()) {
-    const std::vector<uint8_t> bytes(m.png().begin(), m.png().end());
+  if (!png.empty()) {
+    const std::vector<uint8_t> bytes(png.begin(), png.end());
     const cv::Mat decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
     EXPECT_EQ(decoded.type(), CV_8UC1);
     EXPECT_EQ(decoded.cols, static_cast<int>(b.width()));
@@ -41,7 +44,7 @@ cv::Mat1b full_frame(const v1::AnchorMask& m, int width, int height) {
     uint64_t total = 0, on = 0;
     bool is_on = false;
     size_t pos = 0;
-    for (uint32_t run : m.rle_runs()) {
+    for (uint32_t run : rle_runs) {
       total += run;
       if (is_on) on += run;
       for (uint32_t k = 0; k < run && pos < box.total(); ++k, ++pos) {
@@ -50,9 +53,9 @@ cv::Mat1b full_frame(const v1::AnchorMask& m, int width, int height) {
       is_on = !is_on;
     }
     EXPECT_EQ(total, static_cast<uint64_t>(b.width()) * b.height()) << "runs must cover the bbox";
-    EXPECT_EQ(on, m.pixel_count());
+    EXPECT_EQ(on, count);
   }
-  EXPECT_EQ(cv::countNonZero(frame), static_cast<int>(m.pixel_count()));
+  EXPECT_EQ(cv::countNonZero(frame), static_cast<int>(count));
   // The bbox is tight: every edge row and column holds an on pixel.
   EXPECT_GT(cv::countNonZero(box.row(0)), 0);
   EXPECT_GT(cv::countNonZero(box.row(box.rows - 1)), 0);
@@ -407,6 +410,173 @@ TEST_F(RenderTest, PotInFrontOccludesTheHandleAnchor) {
   // Without the override the handle is visible again.
   const auto again = render(request());
   EXPECT_EQ(again.masks(0).SerializeAsString(), clear.masks(0).SerializeAsString());
+}
+
+// The pot in front of the handle anchor, as above, over a grey frame: every hidden policy reports the
+// same visible and hidden pixels; only the composite differs.
+TEST_F(RenderTest, HiddenPoliciesGhostHideSolid) {
+  const pj::Vector3d anchor = eig(grasp_.p_world());
+  const pj::Vector3d on_line = anchor + 0.4 * (mask_camera_eye() - anchor);
+  auto req = request();
+  *req.add_object_poses() = object_state("pot", on_line - pj::Vector3d(0.0, 0.0, 0.055));
+  req.mutable_rgb()->set_width(224);
+  req.mutable_rgb()->set_height(224);
+  req.mutable_rgb()->set_encoding(v1::Image::RAW_RGB8);
+  req.mutable_rgb()->set_data(grey_frame(224, 224, 128));
+  const auto unset = render(req);  // HIDDEN_POLICY_UNSPECIFIED
+  const v1::AnchorMask& m = unset.masks(0);
+  ASSERT_EQ(m.anchor_id(), grasp_.anchor_id());
+  ASSERT_GT(m.hidden_pixel_count(), 40u);
+  EXPECT_NEAR(m.visible_fraction(), static_cast<double>(m.pixel_count()) / (m.pixel_count() + m.hidden_pixel_count()),
+              1e-12);
+  const cv::Mat1b visible = full_frame(m, 224, 224), hidden = full_frame(m, 224, 224, true);
+  EXPECT_EQ(cv::countNonZero(visible & hidden), 0) << "a pixel is visible or hidden, never both";
+  // The pot hid what the clear view shows: together they are (about) the clear view's decal.
+  const auto clear = render(request());
+  EXPECT_NEAR(static_cast<double>(m.pixel_count() + m.hidden_pixel_count()), clear.masks(0).pixel_count(),
+              0.1 * clear.masks(0).pixel_count());
+  EXPECT_EQ(clear.masks(0).hidden_pixel_count(), 0u);
+
+  auto pixel = [](const v1::RenderMasksResponse& r, int u, int v) {
+    const auto* p = reinterpret_cast<const uint8_t*>(r.composited().data().data()) + (static_cast<size_t>(v) * 224 + u) * 3;
+    return cv::Vec3b(p[0], p[1], p[2]);
+  };
+  const cv::Vec3b grey(128, 128, 128), full(64, 192, 64), faint(112, 144, 112);  // alpha 0.5, and 0.5 * kGhostFill
+  for (v1::HiddenPolicy policy : {v1::GHOST, v1::HIDE, v1::SOLID}) {
+    SCOPED_TRACE(v1::HiddenPolicy_Name(policy));
+    req.set_hidden(policy);
+    const auto resp = render(req);
+    ASSERT_EQ(resp.masks_size(), 2);
+    EXPECT_EQ(resp.masks(0).SerializeAsString(), m.SerializeAsString()) << "masks do not depend on the policy";
+    if (policy == v1::GHOST) {
+      EXPECT_EQ(resp.composited().data(), unset.composited().data()) << "GHOST is the default";
+    }
+    const cv::Mat1b place = full_frame(resp.masks(1), 224, 224) | full_frame(resp.masks(1), 224, 224, true);
+    int hidden_full = 0, hidden_faint = 0, wrong = 0;
+    for (int v = 0; v < 224; ++v) {
+      for (int u = 0; u < 224; ++u) {
+        if (place(v, u)) continue;
+        const cv::Vec3b px = pixel(resp, u, v);
+        if (visible(v, u)) {
+          wrong += px != full;
+        } else if (!hidden(v, u)) {
+          wrong += px != grey;
+        } else if (policy == v1::HIDE) {
+          wrong += px != grey;
+        } else if (policy == v1::SOLID) {
+          wrong += px != full;
+        } else {
+          hidden_full += px == full;
+          hidden_faint += px == faint;
+          wrong += px != full && px != faint;
+        }
+      }
+    }
+    EXPECT_EQ(wrong, 0);
+    if (policy == v1::GHOST) {  // hatch + outline at the full alpha, the rest faint: distinguishable
+      EXPECT_GT(hidden_full, 0);
+      EXPECT_GT(hidden_faint, 0);
+    }
+  }
+  // PNG mask encoding carries the same hidden pixels.
+  req.set_mask_encoding(v1::PNG);
+  const auto png = render(req);
+  EXPECT_FALSE(png.masks(0).hidden_png().empty());
+  EXPECT_EQ(png.masks(0).hidden_rle_runs_size(), 0);
+  EXPECT_EQ(cv::countNonZero(full_frame(png.masks(0), 224, 224, true) != hidden), 0);
+}
+
+// Observed depth hides what the ray scene cannot know about (the robot arm, a hand): a depth image
+// 20 cm from the camera over the grasp anchor's box hides every grasp pixel and leaves the place
+// anchor alone; the depth of the scene itself (or unknown / nothing seen) hides nothing.
+TEST_F(RenderTest, ObservedDepthHidesTheAnchorBehindIt) {
+  const auto clear = render(request());
+  const v1::AnchorMask& g = clear.masks(0);
+  const v1::AnchorMask& p = clear.masks(1);
+  ASSERT_GT(g.pixel_count(), 40u);
+  ASSERT_GT(p.pixel_count(), 40u);
+  auto depth_image = [](const std::vector<float>& d) {
+    v1::Image img;
+    img.set_width(224);
+    img.set_height(224);
+    img.set_encoding(v1::Image::RAW_DEPTH32F);
+    img.set_data(reinterpret_cast<const char*>(d.data()), d.size() * sizeof(float));
+    return img;
+  };
+  std::vector<float> depth(224 * 224, 0.0f);  // unknown everywhere
+  auto req = request();
+  *req.mutable_depth() = depth_image(depth);
+  const auto unknown = render(req);
+  EXPECT_EQ(unknown.masks(0).SerializeAsString(), g.SerializeAsString());
+  std::fill(depth.begin(), depth.end(), std::numeric_limits<float>::infinity());  // nothing seen
+  *req.mutable_depth() = depth_image(depth);
+  EXPECT_EQ(render(req).masks(0).SerializeAsString(), g.SerializeAsString());
+
+  const cv::Rect box(g.bbox().x(), g.bbox().y(), g.bbox().width(), g.bbox().height());
+  ASSERT_TRUE((box & cv::Rect(p.bbox().x(), p.bbox().y(), p.bbox().width(), p.bbox().height())).empty());
+  std::fill(depth.begin(), depth.end(), 0.0f);
+  for (int v = box.y; v < box.y + box.height; ++v)
+    for (int u = box.x; u < box.x + box.width; ++u) depth[static_cast<size_t>(v) * 224 + u] = 0.2f;
+  *req.mutable_depth() = depth_image(depth);
+  const auto hidden = render(req);
+  EXPECT_EQ(hidden.masks(0).pixel_count(), 0u);
+  EXPECT_EQ(hidden.masks(0).hidden_pixel_count(), g.pixel_count());
+  EXPECT_EQ(cv::countNonZero(full_frame(hidden.masks(0), 224, 224, true) != full_frame(g, 224, 224)), 0);
+  EXPECT_TRUE(hidden.masks(0).occluded());
+  EXPECT_EQ(hidden.masks(0).visible_fraction(), 0.0);
+  EXPECT_EQ(hidden.masks(1).SerializeAsString(), p.SerializeAsString());
+  // A tolerance beyond the anchor's distance from the camera (0.5 m) hides nothing again.
+  req.set_depth_tolerance_m(0.6);
+  EXPECT_EQ(render(req).masks(0).pixel_count(), g.pixel_count());
+  // DISK: the whole disk is hidden (its centre is), and FIXED applies the depth when it captures.
+  req.clear_depth_tolerance_m();
+  req.set_mode(v1::DISK);
+  const auto disk = render(req);
+  EXPECT_EQ(disk.masks(0).pixel_count(), 0u);
+  EXPECT_GT(disk.masks(0).hidden_pixel_count(), 40u);
+  req.set_mode(v1::FIXED);
+  req.set_recapture_fixed(true);
+  EXPECT_EQ(render(req).masks(0).SerializeAsString(), hidden.masks(0).SerializeAsString());
+}
+
+TEST_F(RenderTest, BadDepthOrHiddenPolicyNamesTheField) {
+  v1::RenderMasksResponse out;
+  auto req = request();
+  std::vector<float> d(224 * 224, 1.0f);
+  auto set_depth = [&](uint32_t w, uint32_t h, v1::Image::Encoding enc, const std::vector<float>& values) {
+    req.mutable_depth()->set_width(w);
+    req.mutable_depth()->set_height(h);
+    req.mutable_depth()->set_encoding(enc);
+    req.mutable_depth()->set_data(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
+  };
+  set_depth(224, 224, v1::Image::RAW_DEPTH32F, d);
+  EXPECT_TRUE(h().RenderMasks(req, &out).ok());
+  set_depth(200, 224, v1::Image::RAW_DEPTH32F, std::vector<float>(200 * 224, 1.0f));
+  EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "depth: 200x224 does not match camera");
+  set_depth(224, 224, v1::Image::RAW_DEPTH32F, std::vector<float>(224 * 223, 1.0f));
+  EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "depth.data");
+  set_depth(224, 224, v1::Image::RAW_RGB8, d);
+  EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "depth.encoding: RAW_RGB8");
+  req.clear_depth();
+  req.mutable_depth()->set_width(224);
+  req.mutable_depth()->set_height(224);
+  EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "depth.encoding");
+  for (const auto& [value, needle] : {std::pair{std::numeric_limits<float>::quiet_NaN(), "pixel (17, 3) is nan"},
+                                      std::pair{-0.5f, "pixel (17, 3) is -0.5 m"},
+                                      std::pair{-std::numeric_limits<float>::infinity(), "pixel (17, 3) is -inf"}}) {
+    std::vector<float> bad = d;
+    bad[3 * 224 + 17] = value;
+    set_depth(224, 224, v1::Image::RAW_DEPTH32F, bad);
+    EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, std::string("depth.data: ") + needle);
+  }
+  set_depth(224, 224, v1::Image::RAW_DEPTH32F, d);
+  for (double tol : {-0.01, 2.0, std::numeric_limits<double>::quiet_NaN()}) {
+    req.set_depth_tolerance_m(tol);
+    EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "depth_tolerance_m");
+  }
+  req = request();
+  req.set_hidden(static_cast<v1::HiddenPolicy>(9));
+  EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "hidden: 9");
 }
 
 TEST_F(RenderTest, AnchorBehindTheCameraHasNoMask) {
