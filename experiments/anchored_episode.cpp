@@ -32,6 +32,13 @@ v1::MaskMode parse_mask_mode(const std::string& mode) {
   throw std::invalid_argument("--mode: '" + mode + "' is not decal, disk or fixed");
 }
 
+v1::HiddenPolicy parse_hidden_policy(const std::string& name) {
+  if (name == "ghost") return v1::GHOST;
+  if (name == "hide") return v1::HIDE;
+  if (name == "solid") return v1::SOLID;
+  throw std::invalid_argument("--hidden: '" + name + "' is not ghost, hide or solid");
+}
+
 v1::CreateSceneRequest tabletop_scene_request(const std::string& scene_id, const std::string& object_asset,
                                               const Eigen::Isometry3d& T_world_object) {
   v1::CreateSceneRequest create;
@@ -51,6 +58,7 @@ AnchorMarker::AnchorMarker(AnchorClient& client, std::string scene_id, MarkerOpt
     : client_(client), scene_id_(std::move(scene_id)), options_(options) {
   request_.set_scene_id(scene_id_);
   request_.set_mode(options_.mode);
+  request_.set_hidden(options_.hidden);
   request_.mutable_overlay()->set_alpha(options_.alpha);
   request_.mutable_rgb()->set_encoding(v1::Image::RAW_RGB8);
   v1::ObjectState* object = request_.add_object_poses();
@@ -103,6 +111,16 @@ void AnchorMarker::mark(const sb::SimObservation& obs, cv::Mat3b* marked, v1::Re
   image->set_width(static_cast<uint32_t>(rgb.cols));
   image->set_height(static_cast<uint32_t>(rgb.rows));
   image->set_data(rgb.data, rgb.total() * 3);  // Mat3b rows are contiguous (the renderer allocates them)
+  const cv::Mat1f& depth = obs.frame.depth_m;  // metres along the optical axis (renderer.hpp), +inf = nothing
+  if (!depth.empty()) {
+    v1::Image* d = request_.mutable_depth();
+    d->set_width(static_cast<uint32_t>(depth.cols));
+    d->set_height(static_cast<uint32_t>(depth.rows));
+    d->set_encoding(v1::Image::RAW_DEPTH32F);
+    d->set_data(depth.data, depth.total() * sizeof(float));
+  } else {
+    request_.clear_depth();
+  }
   request_.set_recapture_fixed(first_frame_);   // FIXED masks: captured on the episode's first frame
   first_frame_ = false;
   *masks = client_.call<v1::RenderMasksRequest, v1::RenderMasksResponse>("RenderMasks", &Stub::RenderMasks, request_);
@@ -132,7 +150,9 @@ RolloutResult run_expert_episode(sb::Simulator& sim, const sb::EpisodeConfig& co
                                  const std::function<void(const StepRecord&)>& on_step) {
   cv::Mat3b marked;
   v1::RenderMasksResponse masks;
-  return sb::rollout_expert(sim, config, expert_config, max_steps, [&](const sb::ExpertStep& step) {
+  sb::EpisodeConfig marked_config = config;
+  if (marker != nullptr) marked_config.want_depth = true;  // the arm hides the marks behind it
+  return sb::rollout_expert(sim, marked_config, expert_config, max_steps, [&](const sb::ExpertStep& step) {
     if (!marker) {
       marked = step.obs.frame.rgb;
     } else {

@@ -37,9 +37,13 @@ v1::MaskMode parse_mask_mode(const std::string& name);
 v1::CreateSceneRequest tabletop_scene_request(const std::string& scene_id, const std::string& object_asset,
                                               const Eigen::Isometry3d& T_world_object);
 
+// "ghost" | "hide" | "solid"; throws std::invalid_argument "--hidden: ..." naming the accepted ones.
+v1::HiddenPolicy parse_hidden_policy(const std::string& name);
+
 struct MarkerOptions {
   v1::MaskMode mode = v1::DECAL;
   double alpha = 0.5;
+  v1::HiddenPolicy hidden = v1::GHOST;  // how the hidden part of an anchor is drawn
 };
 
 class AnchorMarker {
@@ -52,6 +56,9 @@ class AnchorMarker {
   void begin(const sim_backend::EpisodeInfo& episode, const sim_backend::Simulator& sim);
   // Marks one observation into `marked` (RGB, the frame's size); on the step the grasp completes
   // first moves the scene to POST_GRASP. `masks` receives the server's per-anchor mask annotations.
+  // When the observation carries depth (EpisodeConfig::want_depth) it goes with the request, so the
+  // robot arm and gripper hide the marks behind them (the server's ray scene holds only the table and
+  // the object).
   void mark(const sim_backend::SimObservation& obs, cv::Mat3b* marked, v1::RenderMasksResponse* masks);
   // Deletes the scene (and its anchors). Safe to call twice.
   void end();
@@ -85,7 +92,7 @@ struct StepRecord {
 using RolloutResult = sim_backend::ExpertRolloutResult;
 
 // sim_backend::rollout_expert with every observation marked: marker->begin after the reset, then
-// mark before each callback. marker == nullptr: the no-anchor baseline (frames unmarked, masks
+// mark before each callback. With a marker the episode renders depth too (want_depth), for occlusion. marker == nullptr: the no-anchor baseline (frames unmarked, masks
 // empty). The marker's scene is left in place (end() it, or reuse the marker: begin() replaces it).
 RolloutResult run_expert_episode(sim_backend::Simulator& sim, const sim_backend::EpisodeConfig& config,
                                  AnchorMarker* marker, const sim_backend::ExpertConfig& expert_config,

@@ -61,6 +61,7 @@ sb::CameraMotion parse_camera(const std::string& camera) {
 
 void validate(const DemoOptions& o) {
   parse_mask_mode(o.mode);
+  parse_hidden_policy(o.hidden);
   parse_camera(o.camera);
   if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1920) {
     throw std::invalid_argument("--size: width and height must be in [16, 1920]");
@@ -240,11 +241,13 @@ int run_demo(const DemoOptions& options) {
   config.camera_motion = parse_camera(options.camera);
   config.width = options.width;
   config.height = options.height;
+  config.want_depth = true;  // sent with RenderMasks: the arm hides the marks behind it
   sb::ExpertConfig expert;
   expert.max_step_m = options.expert_step_m;
   MarkerOptions marker_options;
   marker_options.mode = parse_mask_mode(options.mode);
   marker_options.alpha = options.alpha;
+  marker_options.hidden = parse_hidden_policy(options.hidden);
   AnchorMarker marker(client, "demo", marker_options);
 
   // 3. Outputs written per step.
@@ -321,7 +324,8 @@ int run_demo(const DemoOptions& options) {
          << step_ms << " ms  masks " << std::setw(5) << render_ms << " ms";
     for (const v1::AnchorMask& m : masks.masks()) {
       const std::string kind = m.kind() == v1::GRASP ? "grasp" : "place";
-      line << "  " << kind << " " << std::setw(5) << m.pixel_count() << " px vis " << m.visible_fraction()
+      line << "  " << kind << " " << std::setw(5) << m.pixel_count() << "+" << std::setw(4) << std::left
+           << m.hidden_pixel_count() << std::right << " hidden px vis " << m.visible_fraction()
            << (m.occluded() ? " (occl)" : "");
       row[kind] = mask_json(m);
     }

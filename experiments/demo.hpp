@@ -38,6 +38,7 @@ struct DemoOptions {
   int width = 320;
   int height = 240;
   double alpha = 0.5;
+  std::string hidden = "ghost";  // ghost | hide | solid: how the hidden part of an anchor is drawn
   int tiles = 12;                // contact-sheet tiles
   bool quiet = false;            // no per-step lines on stdout
 };

@@ -43,13 +43,20 @@ json anchor_json(const v1::Anchor& a) {
 }
 
 json mask_json(const v1::AnchorMask& m) {
+  if (!m.png().empty() || !m.hidden_png().empty()) {
+    throw std::runtime_error("mask of anchor " + m.anchor_id() + ": expected RLE masks (RenderMasks mask_encoding RLE)");
+  }
   return {{"kind", v1::AnchorKind_Name(m.kind())},
           {"centre_px", {m.centre_u(), m.centre_v()}},
           {"centre_in_front", m.centre_in_front()},
           {"occluded", m.occluded()},
           {"visible_fraction", m.visible_fraction()},
           {"pixel_count", m.pixel_count()},
-          {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}}};
+          {"bbox", {m.bbox().x(), m.bbox().y(), m.bbox().width(), m.bbox().height()}},
+          {"rle", json(std::vector<uint32_t>(m.rle_runs().begin(), m.rle_runs().end()))},
+          {"hidden_pixel_count", m.hidden_pixel_count()},
+          {"hidden_bbox", {m.hidden_bbox().x(), m.hidden_bbox().y(), m.hidden_bbox().width(), m.hidden_bbox().height()}},
+          {"hidden_rle", json(std::vector<uint32_t>(m.hidden_rle_runs().begin(), m.hidden_rle_runs().end()))}};
 }
 
 }  // namespace spacevla::experiments

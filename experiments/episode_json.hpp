@@ -15,6 +15,9 @@ nlohmann::json pose_json(const Eigen::Isometry3d& T);              // {"p": [x y
 nlohmann::json camera_json(const projection::Camera& camera);      // T_world_cam + intrinsics
 nlohmann::json events_json(const sim_backend::TaskEvents& events);
 nlohmann::json anchor_json(const v1::Anchor& anchor);              // as stored: parent, T_parent_anchor, radius
-nlohmann::json mask_json(const v1::AnchorMask& mask);              // kind, centre, box, pixels, visibility
+// kind, centre, visibility, and the visible and the hidden pixels (RenderMasks' RLE masks: count,
+// bbox [x y w h], runs over the bbox row-major, alternating off/on lengths starting with off).
+// Throws for PNG-encoded masks.
+nlohmann::json mask_json(const v1::AnchorMask& mask);
 
 }  // namespace spacevla::experiments

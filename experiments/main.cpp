@@ -44,6 +44,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   demo_cmd->add_option("--tiles", demo.tiles, "contact-sheet tiles across the episode")->capture_default_str();
   demo_cmd->add_option("--alpha", demo.alpha, "anchor colour blend weight in (0, 1]")->capture_default_str();
+  demo_cmd->add_option("--hidden", demo.hidden,
+                       "hidden part of an anchor (behind the arm, the object...): ghost (hatched + outlined), hide, or "
+                       "solid (the paper's always-drawn marks)")
+      ->capture_default_str();
   demo_cmd->add_option("--server", demo.server, "use a running anchor server (host:port) instead of starting one");
   demo_cmd->add_option("--token", demo.token, "bearer token for --server")->envname("SPACEVLA_TOKEN");
   demo_cmd->add_option("--assets", demo.assets_dir, "asset folder")->capture_default_str();

@@ -5,6 +5,7 @@ gtest_discover_tests(sim_render_tests DISCOVERY_TIMEOUT 30)
 
 # The anchor server's Embree DECAL masks against masks from MuJoCo's depth + segmentation buffers.
 add_executable(sim_decal_crosscheck_tests decal_crosscheck_test.cpp)
-target_link_libraries(sim_decal_crosscheck_tests PRIVATE spacevla_sim_render spacevla_anchor_core GTest::gtest_main)
+target_link_libraries(sim_decal_crosscheck_tests PRIVATE spacevla_sim_render spacevla_sim_rollout spacevla_anchor_core
+  GTest::gtest_main)
 target_compile_definitions(sim_decal_crosscheck_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
-gtest_discover_tests(sim_decal_crosscheck_tests DISCOVERY_TIMEOUT 30)
+gtest_discover_tests(sim_decal_crosscheck_tests DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 300)

@@ -1,5 +1,7 @@
 // Two independent renderers checking each other: the anchor server's Embree DECAL masks against masks
-// computed from MuJoCo's own depth and segmentation buffers for the same meshes, poses and cameras.
+// computed from MuJoCo's own depth and segmentation buffers for the same meshes, poses and cameras;
+// then whole expert episodes of the Simulator, the robot arm in the frame: the server's ray scene
+// lacks the arm, the Simulator's depth sent with RenderMasks supplies it.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -9,6 +11,7 @@
 #include "spacevla/anchor_server/engine.hpp"
 #include "spacevla/projection/asset_catalog.hpp"
 #include "spacevla/projection/overlay.hpp"
+#include "spacevla/sim_backend/expert_rollout.hpp"
 #include "spacevla/sim_backend/renderer.hpp"
 #include "spacevla/wire/convert.hpp"
 
@@ -152,6 +155,152 @@ TEST(DecalCrossCheck, EmbreeMasksAgreeWithMujocoDepthAndSegmentation) {
   std::cout << "compared " << compared << " visible anchor masks, lowest IoU " << min_iou << "\n";
   mj_deleteData(data);
   mj_deleteModel(model);
+}
+
+
+cv::Mat1b decode(const v1::PixelBox& b, uint32_t count, const google::protobuf::RepeatedField<uint32_t>& runs, int W,
+                 int H) {
+  cv::Mat1b out(H, W, uint8_t{0});
+  if (count == 0) return out;
+  const cv::Rect box(b.x(), b.y(), b.width(), b.height());
+  pj::rle_decode(box, {runs.begin(), runs.end()}).copyTo(out(box));
+  return out;
+}
+
+// Expert episodes of the Simulator (UR3, gripper, table, object; static and orbiting cameras). Per
+// frame the server renders the two anchors with the frame's depth; MuJoCo's truth is the DECAL rule
+// applied to its own depth and segmentation: pixel on iff the surface it shows is the table's or the
+// object's (not the robot's) and lies within r of the anchor. The arm
+// passes in front of the marks (frames where the depth-less mask puts >= 20 % of its pixels on robot
+// pixels, by MuJoCo's segmentation): there too the visible masks must agree (IoU >= 0.9), and the
+// pixels the arm covers must come back as hidden, not lost (visible + hidden = the depth-less mask).
+TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
+  namespace sb = sim_backend;
+  sb::Simulator sim;
+  anchor_server::EngineOptions eo;
+  eo.db_path = ":memory:";
+  eo.assets_dir = SPACEVLA_ASSETS_DIR;
+  anchor_server::AnchorEngine engine(eo);
+  sb::ExpertConfig expert;
+  int compared = 0, arm_in_front = 0, footprint_mismatch = 0;
+  double min_iou = 1.0, min_iou_arm = 1.0;
+  struct Ep {
+    uint64_t seed;
+    sb::CameraMotion camera;
+  };
+  for (const Ep& ep : {Ep{3, sb::CameraMotion::kOrbit}, Ep{11, sb::CameraMotion::kStatic}, Ep{6, sb::CameraMotion::kOrbit}}) {
+    sb::EpisodeConfig config;
+    config.seed = ep.seed;
+    config.camera_motion = ep.camera;
+    config.want_depth = true;
+    config.want_segmentation = true;
+    const std::string scene_id = "ep" + std::to_string(ep.seed);
+    v1::RenderMasksRequest req;
+    req.set_scene_id(scene_id);
+    v1::ObjectState* object_pose = req.add_object_poses();
+    object_pose->set_object_id("object");
+    pj::Vector3d anchors_world[2];
+    double radii[2];
+    sb::rollout_expert(sim, config, expert, 400, [&](const sb::ExpertStep& step) {
+      const sb::SimObservation& obs = step.obs;
+      const sb::EpisodeInfo& e = sim.episode();
+      if (obs.step_index == 0) {  // the scene the anchor server holds: table + object, no robot
+        v1::CreateSceneRequest create;
+        create.set_scene_id(scene_id);
+        v1::SceneObject* table = create.add_objects();
+        table->set_object_id("table");
+        table->set_asset("table");
+        wire::to_proto(pj::make_pose(pj::Vector3d(sb::kTableFramePos[0], sb::kTableFramePos[1], sb::kTableFramePos[2]),
+                                     pj::Quaterniond::Identity()),
+                       table->mutable_t_world_object());
+        v1::SceneObject* object = create.add_objects();
+        object->set_object_id("object");
+        object->set_asset(e.object);
+        wire::to_proto(obs.T_world_object, object->mutable_t_world_object());
+        v1::Scene scene;
+        ASSERT_TRUE(engine.CreateScene(create, &scene).ok());
+        for (int k = 0; k < 2; ++k) {
+          v1::CreateAnchorRequest a;
+          a.set_scene_id(scene_id);
+          a.set_kind(k == 0 ? v1::GRASP : v1::PLACE);
+          radii[k] = k == 0 ? e.anchors.grasp_radius_m : e.anchors.place_radius_m;
+          a.set_radius_m(radii[k]);
+          a.mutable_explicit_pose()->set_parent_object_id(k == 0 ? "object" : "");
+          wire::to_proto(k == 0 ? e.anchors.p_object_grasp : e.anchors.p_world_place,
+                         a.mutable_explicit_pose()->mutable_t_parent_anchor()->mutable_translation());
+          v1::Anchor out;
+          ASSERT_TRUE(engine.CreateAnchor(a, &out).ok());
+        }
+      }
+      if (obs.step_index % 2) return;  // every other frame keeps the test within seconds
+      anchors_world[0] = obs.T_world_object * e.anchors.p_object_grasp;
+      anchors_world[1] = e.anchors.p_world_place;
+      const int W = obs.frame.depth_m.cols, H = obs.frame.depth_m.rows;
+      wire::to_proto(obs.camera, req.mutable_camera());
+      wire::to_proto(obs.T_world_object, object_pose->mutable_t_world_object());
+      req.clear_depth();
+      v1::RenderMasksResponse without_depth, with_depth;
+      ASSERT_TRUE(engine.RenderMasks(req, &without_depth).ok());
+      v1::Image* depth = req.mutable_depth();
+      depth->set_width(W);
+      depth->set_height(H);
+      depth->set_encoding(v1::Image::RAW_DEPTH32F);
+      depth->set_data(obs.frame.depth_m.data, obs.frame.depth_m.total() * sizeof(float));
+      ASSERT_TRUE(engine.RenderMasks(req, &with_depth).ok());
+      ASSERT_EQ(with_depth.masks_size(), 2);
+      for (int k = 0; k < 2; ++k) {
+        const v1::AnchorMask& m = with_depth.masks(k);
+        const v1::AnchorMask& m0 = without_depth.masks(k);
+        const cv::Mat1b visible = decode(m.bbox(), m.pixel_count(), m.rle_runs(), W, H);
+        const cv::Mat1b hidden = decode(m.hidden_bbox(), m.hidden_pixel_count(), m.hidden_rle_runs(), W, H);
+        const cv::Mat1b visible0 = decode(m0.bbox(), m0.pixel_count(), m0.rle_runs(), W, H);
+        const cv::Mat1b hidden0 = decode(m0.hidden_bbox(), m0.hidden_pixel_count(), m0.hidden_rle_runs(), W, H);
+        footprint_mismatch += cv::countNonZero((visible | hidden) != (visible0 | hidden0));
+        cv::Mat1b mujoco(H, W, uint8_t{0});
+        int on_robot = 0;
+        for (int v = 0; v < H; ++v) {
+          for (int u = 0; u < W; ++u) {
+            const int body = obs.frame.body_id(v, u);
+            const bool robot = body > 0 && body != sim.indices().object_body && body != sim.indices().table_body;
+            on_robot += robot && visible0(v, u);
+            const float z = obs.frame.depth_m(v, u);
+            // A mark belongs on the table or the object, never on the robot that covers them.
+            if (!std::isfinite(z) || body < 0 || robot) continue;
+            const pj::Vector2d xy = obs.camera.normalized_from_pixel(pj::Vector2d(u, v));
+            const pj::Vector3d p = obs.camera.T_world_cam * (z * pj::Vector3d(xy.x(), xy.y(), 1.0));
+            if ((p - anchors_world[k]).norm() <= radii[k]) mujoco(v, u) = 255;
+          }
+        }
+        const int mujoco_count = cv::countNonZero(mujoco);
+        const bool arm = m0.pixel_count() >= 30 && on_robot >= 0.2 * m0.pixel_count();
+        if (mujoco_count < 30) {  // hidden or tiny in this view: both must agree it is (nearly) empty
+          EXPECT_LT(static_cast<int>(m.pixel_count()), 60) << "seed " << ep.seed << " step " << obs.step_index;
+          arm_in_front += arm && m.hidden_pixel_count() > 0;
+          continue;
+        }
+        const double score = iou(visible, mujoco);
+        ++compared;
+        min_iou = std::min(min_iou, score);
+        if (arm) {
+          ++arm_in_front;
+          min_iou_arm = std::min(min_iou_arm, score);
+          EXPECT_GT(m.hidden_pixel_count(), 0u);
+        }
+        EXPECT_GE(score, 0.9) << "seed " << ep.seed << " step " << obs.step_index << " anchor " << k << ": server "
+                              << m.pixel_count() << " px (+" << m.hidden_pixel_count() << " hidden), mujoco "
+                              << mujoco_count << " px, " << on_robot << " depth-less pixels on the robot";
+      }
+    });
+    v1::DeleteSceneRequest del;
+    del.set_scene_id(scene_id);
+    v1::DeleteSceneResponse deleted;
+    ASSERT_TRUE(engine.DeleteScene(del, &deleted).ok());
+  }
+  EXPECT_EQ(footprint_mismatch, 0) << "depth moves pixels from visible to hidden, never drops or adds one";
+  EXPECT_GE(compared, 60);
+  EXPECT_GE(arm_in_front, 5) << "the episodes must put the arm in front of a mark";
+  std::cout << "simulator episodes: compared " << compared << " visible masks, lowest IoU " << min_iou << "; "
+            << arm_in_front << " with the arm in front of the mark, lowest IoU there " << min_iou_arm << "\n";
 }
 
 }  // namespace
