@@ -1,5 +1,6 @@
 // DECAL masks for 2 anchors at 224x224, 640x480 and 1280x720 against a naive baseline measured in the
-// same run: a full-frame Embree depth pass followed by the same per-pixel test. Prints JSON.
+// same run: a full-frame Embree depth pass followed by the same per-pixel test; and DECAL with an
+// observed depth image (the simulator's or an RGB-D camera's) against DECAL alone. Prints JSON.
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -31,6 +32,19 @@ int main(int argc, char** argv) {
     on_pixels = masks[0].pixel_count + masks[1].pixel_count;
     const auto decal_us = time_us(decal_iterations, decal);
 
+    // The same with an observed depth image (RenderMasksRequest.depth): every footprint pixel is also
+    // tested against it. 5 m everywhere hides nothing, so the masks stay the same.
+    const std::vector<float> depth(static_cast<size_t>(wh[0]) * wh[1], 5.0f);
+    const pj::DepthView depth_view{depth.data(), wh[0], wh[1]};
+    auto decal_depth = [&] {
+      for (size_t k = 0; k < anchors.size(); ++k) {
+        renderer.render(scene, camera, anchors[k], pj::MaskMode::kDecal, &masks[k], &depth_view);
+      }
+    };
+    decal_depth();
+    const auto decal_depth_us = time_us(decal_iterations, decal_depth);
+    const bool depth_same = masks[0].pixel_count + masks[1].pixel_count == on_pixels;
+
     pj::MaskRenderer baseline_renderer;
     pj::AnchorMask baseline_masks[2];
     auto baseline = [&] {
@@ -59,6 +73,9 @@ int main(int argc, char** argv) {
                        {"traced_region_px", masks[0].roi.area() + masks[1].roi.area()},
                        {"decal_median_us", med},
                        {"decal_p99_us", percentile(decal_us, 0.99)},
+                       {"decal_with_depth_median_us", percentile(decal_depth_us, 0.5)},
+                       {"depth_cost_ratio", percentile(decal_depth_us, 0.5) / med},
+                       {"depth_masks_match", depth_same},
                        {"baseline_median_us", base_med},
                        {"speedup_vs_baseline", base_med / med},
                        {"masks_match_baseline", same},

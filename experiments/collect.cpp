@@ -193,6 +193,7 @@ class Worker {
     const std::string instruction = options_.anchors ? kAnchorInstruction : kNoAnchorInstruction;
     json frames = json::array();
     int frame_count = 0;
+    IntentCounts intent;  // this episode's grasp intent before the grasp
     const RolloutResult result = run_expert_episode(
         sim_, config, options_.anchors ? &marker_ : nullptr, expert, options_.max_steps, [&](const StepRecord& r) {
           const int k = r.obs.step_index;
@@ -214,6 +215,14 @@ class Worker {
           trajectory << row.dump() << '\n';
           json masks = json::array();
           for (const v1::AnchorMask& m : r.masks.masks()) masks.push_back(mask_json(m));
+          if (options_.anchors && r.masks.stage() != v1::POST_GRASP) {
+            ++intent.pre_grasp_frames;
+            for (const v1::AnchorMask& m : r.masks.masks()) {
+              if (m.kind() != v1::GRASP) continue;
+              intent.shown_frames += m.pixel_count() + m.hidden_pixel_count() > 0;  // GHOST draws both
+              intent.visible_frames += m.pixel_count() > 0;
+            }
+          }
           frames.push_back({{"step", k}, {"camera", camera_json(r.obs.camera)}, {"masks", masks}});
           if (r.has_action) {
             train << json{{"image", "frames/marked/" + name}, {"instruction", instruction}, {"action", r.action}}.dump()
@@ -258,6 +267,10 @@ class Worker {
                      {"last_expert_phase", result.last_phase},
                      {"max_contacts", result.max_contacts},
                      {"max_constraint_rows", result.max_constraint_rows},
+                     {"grasp_intent", options_.anchors ? json{{"pre_grasp_frames", intent.pre_grasp_frames},
+                                                             {"shown_frames", intent.shown_frames},
+                                                             {"visible_frames", intent.visible_frames}}
+                                                       : json(nullptr)},
                      {"events", events_json(ev)},
                      {"action_convention",
                       "[dx dy dz droll dpitch dyaw gripper]: world-frame translation (m), extrinsic world RPY "
@@ -328,6 +341,7 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
   int train_count = 0, val_count = 0;
   summary->frames = 0;
   summary->failed_episodes = 0;
+  summary->intent.clear();
   for (const auto& [index, name] : episodes) {
     if (index >= o.episodes) continue;  // collected by a larger earlier run: not part of this dataset
     const json meta = read_json(out_dir / name / "metadata.json");
@@ -335,9 +349,19 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
     const bool ok = meta.at("expert_success").get<bool>();
     summary->frames += meta.at("frames").get<long>();
     summary->failed_episodes += !ok;
-    auto& pa = per_affordance[meta.at("object").get<std::string>() + "/" + meta.at("affordance").get<std::string>()];
+    const std::string affordance = meta.at("object").get<std::string>() + "/" + meta.at("affordance").get<std::string>();
+    auto& pa = per_affordance[affordance];
     pa.first += ok;
     ++pa.second;
+    if (ok && meta.contains("grasp_intent") && meta.at("grasp_intent").is_object()) {
+      const json& gi = meta.at("grasp_intent");
+      IntentCounts& c = summary->intent[affordance];
+      c.pre_grasp_frames += gi.at("pre_grasp_frames").get<long>();
+      c.shown_frames += gi.at("shown_frames").get<long>();
+      c.visible_frames += gi.at("visible_frames").get<long>();
+      ++c.episodes;
+      c.episodes_never_visible += gi.at("visible_frames").get<long>() == 0;
+    }
     manifest.push_back({{"episode", index},
                         {"directory", name},
                         {"split", ok ? (is_train ? "train" : "val") : "excluded"},
@@ -371,7 +395,19 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
   }
   write_text(out_dir / "dataset_statistics.json", stats.dump(2) + "\n");
   json affordances = json::object();
-  for (const auto& [k, v] : per_affordance) affordances[k] = {{"expert_success", v.first}, {"episodes", v.second}};
+  for (const auto& [k, v] : per_affordance) {
+    affordances[k] = {{"expert_success", v.first}, {"episodes", v.second}};
+    // The grasp intent over the successful episodes' pre-grasp frames: shown in any form (the
+    // ghost included) and directly visible.
+    if (auto it = summary->intent.find(k); it != summary->intent.end() && it->second.pre_grasp_frames > 0) {
+      const IntentCounts& c = it->second;
+      affordances[k]["grasp_intent"] = {
+          {"pre_grasp_frames", c.pre_grasp_frames},
+          {"shown_fraction", static_cast<double>(c.shown_frames) / c.pre_grasp_frames},
+          {"visible_fraction", static_cast<double>(c.visible_frames) / c.pre_grasp_frames},
+          {"episodes_never_visible", c.episodes_never_visible}};
+    }
+  }
   write_text(out_dir / "dataset.json",
              json{{"name", o.dataset_name},
                   {"config", config_json(o)},

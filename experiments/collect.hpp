@@ -34,6 +34,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -60,6 +61,16 @@ struct CollectOptions {
   bool progress = true;
 };
 
+// How often an episode's grasp intent reaches the policy's image before the grasp (the frames where
+// the scene is PRE_GRASP): shown in any form (visible or ghosted pixels drawn) and directly visible.
+struct IntentCounts {
+  long pre_grasp_frames = 0;
+  long shown_frames = 0;
+  long visible_frames = 0;
+  int episodes = 0;
+  int episodes_never_visible = 0;
+};
+
 struct CollectSummary {
   int episodes = 0;                 // total in the dataset
   int collected = 0;                // by this run
@@ -69,6 +80,7 @@ struct CollectSummary {
   int failed_episodes = 0;          // in the dataset: every attempt failed
   long frames = 0;                  // in the dataset
   double wall_s = 0;
+  std::map<std::string, IntentCounts> intent;  // "object/affordance" -> counts over the dataset's episodes
 };
 
 // Throws std::invalid_argument for bad options (naming the option) and std::runtime_error when

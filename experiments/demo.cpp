@@ -38,11 +38,11 @@ constexpr double kControlHz = 10.0;      // the simulator's control rate: the vi
 constexpr int kTileWidth = 320;          // contact-sheet tiles are scaled to this width
 constexpr int kCaptionPx = 22;           // caption strip under each tile
 constexpr int kSheetColumns = 4;
-// The orbiting camera: closer than the simulator's default orbit (0.75 m out, 0.45 m up, 20 s a turn),
-// so the 2 cm grasp decal is larger in the frame, and slower, so the ~8 s episode sweeps ~100 degrees
-// (front to the left side) instead of ending behind the arm.
-constexpr double kOrbitRadiusM = 0.60;
-constexpr double kOrbitHeightM = 0.42;
+// The orbiting camera: closer than the simulator's default orbit (0.75 m out, 0.70 m up, a 45 deg
+// swing either side of the front camera every 20 s), so the 2 cm grasp decal is larger in the frame,
+// and slower, so the ~15 s episode swings out to one side and back once.
+constexpr double kOrbitRadiusM = 0.55;
+constexpr double kOrbitHeightM = 0.55;
 constexpr double kOrbitPeriodS = 30.0;
 
 double ms_since(Clock::time_point t0) {

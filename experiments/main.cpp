@@ -2,6 +2,7 @@
 // on a running server), collect (expert demonstrations). Later issues add train, eval and report.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
@@ -105,6 +106,13 @@ int main(int argc, char** argv) {
                 "%d/%d, %d episode(s) excluded (every attempt failed); %.1f s, %.2f episodes/min\n",
                 s.collected, s.resumed, collect.out_dir.c_str(), s.frames, s.attempts, s.first_attempt_successes,
                 s.collected, s.failed_episodes, s.wall_s, s.wall_s > 0 ? 60.0 * s.collected / s.wall_s : 0.0);
+    if (!s.intent.empty()) std::printf("grasp intent in the pre-grasp frames (shown in any form / directly visible):\n");
+    for (const auto& [affordance, c] : s.intent) {
+      std::printf("  %-18s %6.1f %% / %5.1f %%  of %ld frames, %d episode(s), %d never directly visible\n",
+                  affordance.c_str(), 100.0 * c.shown_frames / std::max(1L, c.pre_grasp_frames),
+                  100.0 * c.visible_frames / std::max(1L, c.pre_grasp_frames), c.pre_grasp_frames, c.episodes,
+                  c.episodes_never_visible);
+    }
   });
 
   try {

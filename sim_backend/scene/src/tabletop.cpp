@@ -234,7 +234,8 @@ std::string tabletop_mjcf(const TabletopSpec& spec) {
   for (const Prim& p : prims) total_volume += p.volume();
   const double density = object_mass(spec.object) / total_volume;
 
-  const Vector3d cam_pos(1.05, 0.0, 0.50), cam_target(0.30, 0.0, 0.05);
+  const Vector3d cam_pos(kFrontCameraPos[0], kFrontCameraPos[1], kFrontCameraPos[2]);
+  const Vector3d cam_target(kFrontCameraTarget[0], kFrontCameraTarget[1], kFrontCameraTarget[2]);
   const Vector3d table_pos(kTableFramePos[0], kTableFramePos[1], kTableTopZ);
 
   std::ostringstream x;

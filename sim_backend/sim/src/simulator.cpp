@@ -208,7 +208,8 @@ projection::Isometry3d Simulator::camera_pose(int step_index) {
   const double t = step_index * controller_->substeps() * model_->opt.timestep;
   switch (config_.camera_motion) {
     case CameraMotion::kOrbit: {
-      const double theta = 2.0 * M_PI * t / options_.orbit_period_s;
+      const double theta_front = std::atan2(kFrontCameraPos[1] - kLookAt.y(), kFrontCameraPos[0] - kLookAt.x());
+      const double theta = theta_front + options_.orbit_half_arc_rad * std::sin(2.0 * M_PI * t / options_.orbit_period_s);
       const Eigen::Vector3d eye = kLookAt + Eigen::Vector3d(options_.orbit_radius_m * std::cos(theta),
                                                             options_.orbit_radius_m * std::sin(theta),
                                                             options_.orbit_height_m);

@@ -171,7 +171,7 @@ cv::Mat1b decode(const v1::PixelBox& b, uint32_t count, const google::protobuf::
 // frame the server renders the two anchors with the frame's depth; MuJoCo's truth is the DECAL rule
 // applied to its own depth and segmentation: pixel on iff the surface it shows is the table's or the
 // object's (not the robot's) and lies within r of the anchor. The arm
-// passes in front of the marks (frames where the depth-less mask puts >= 20 % of its pixels on robot
+// passes in front of the marks (frames where the depth-less mask puts >= 5 of its pixels on robot
 // pixels, by MuJoCo's segmentation): there too the visible masks must agree (IoU >= 0.9), and the
 // pixels the arm covers must come back as hidden, not lost (visible + hidden = the depth-less mask).
 TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
@@ -182,18 +182,20 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
   eo.assets_dir = SPACEVLA_ASSETS_DIR;
   anchor_server::AnchorEngine engine(eo);
   sb::ExpertConfig expert;
-  int compared = 0, arm_in_front = 0, footprint_mismatch = 0;
+  int compared = 0, arm_in_front = 0, arm_compared = 0, footprint_mismatch = 0;
   double min_iou = 1.0, min_iou_arm = 1.0;
   struct Ep {
     uint64_t seed;
     sb::CameraMotion camera;
   };
-  for (const Ep& ep : {Ep{3, sb::CameraMotion::kOrbit}, Ep{11, sb::CameraMotion::kStatic}, Ep{6, sb::CameraMotion::kOrbit}}) {
+  for (const Ep& ep : {Ep{3, sb::CameraMotion::kOrbit}, Ep{11, sb::CameraMotion::kStatic}, Ep{6, sb::CameraMotion::kOrbit}, Ep{8, sb::CameraMotion::kJitter}}) {
     sb::EpisodeConfig config;
     config.seed = ep.seed;
     config.camera_motion = ep.camera;
     config.want_depth = true;
     config.want_segmentation = true;
+    config.width = 320;  // larger marks than at the default 224x224: partial occlusions to compare
+    config.height = 240;
     const std::string scene_id = "ep" + std::to_string(ep.seed);
     v1::RenderMasksRequest req;
     req.set_scene_id(scene_id);
@@ -232,7 +234,7 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
           ASSERT_TRUE(engine.CreateAnchor(a, &out).ok());
         }
       }
-      if (obs.step_index % 2) return;  // every other frame keeps the test within seconds
+      if (obs.step_index % 2 && obs.step_index % 5) return;  // a subset keeps the test within seconds
       anchors_world[0] = obs.T_world_object * e.anchors.p_object_grasp;
       anchors_world[1] = e.anchors.p_world_place;
       const int W = obs.frame.depth_m.cols, H = obs.frame.depth_m.rows;
@@ -272,9 +274,10 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
           }
         }
         const int mujoco_count = cv::countNonZero(mujoco);
-        const bool arm = m0.pixel_count() >= 30 && on_robot >= 0.2 * m0.pixel_count();
-        if (mujoco_count < 30) {  // hidden or tiny in this view: both must agree it is (nearly) empty
-          EXPECT_LT(static_cast<int>(m.pixel_count()), 60) << "seed " << ep.seed << " step " << obs.step_index;
+        const bool arm = on_robot >= 5;
+        if (std::max<int>(mujoco_count, m.pixel_count()) < 20) {  // hidden or tiny: too few pixels for an IoU
+          EXPECT_LE(std::abs(mujoco_count - static_cast<int>(m.pixel_count())), 8)
+              << "seed " << ep.seed << " step " << obs.step_index << " anchor " << k;
           arm_in_front += arm && m.hidden_pixel_count() > 0;
           continue;
         }
@@ -283,6 +286,7 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
         min_iou = std::min(min_iou, score);
         if (arm) {
           ++arm_in_front;
+          ++arm_compared;
           min_iou_arm = std::min(min_iou_arm, score);
           EXPECT_GT(m.hidden_pixel_count(), 0u);
         }
@@ -299,8 +303,10 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
   EXPECT_EQ(footprint_mismatch, 0) << "depth moves pixels from visible to hidden, never drops or adds one";
   EXPECT_GE(compared, 60);
   EXPECT_GE(arm_in_front, 5) << "the episodes must put the arm in front of a mark";
+  EXPECT_GE(arm_compared, 2) << "... and some of those marks must stay partly visible";
   std::cout << "simulator episodes: compared " << compared << " visible masks, lowest IoU " << min_iou << "; "
-            << arm_in_front << " with the arm in front of the mark, lowest IoU there " << min_iou_arm << "\n";
+            << arm_in_front << " with the arm in front of the mark (" << arm_compared
+            << " of them partly visible, lowest IoU there " << min_iou_arm << ")\n";
 }
 
 }  // namespace

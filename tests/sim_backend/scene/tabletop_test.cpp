@@ -540,6 +540,6 @@ TEST(Tabletop, FrontCameraSeesTheReachRegion) {
     EXPECT_LT(std::abs(p.x() / -p.z()), tan_half_x) << w.transpose();
     EXPECT_LT(std::abs(p.y() / -p.z()), tan_half_y) << w.transpose();
   }
-  // Image right is world +y (the camera faces the robot from the far side of the table).
-  EXPECT_GT(R.col(0).y(), 0.99);
+  // Image right is world +x (the camera looks across the table from its -y side, the robot on the left).
+  EXPECT_GT(R.col(0).x(), 0.99);
 }

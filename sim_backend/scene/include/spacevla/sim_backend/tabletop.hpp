@@ -26,9 +26,17 @@
 //   * Home: kUr3HomeQ (ur3_model.hpp) has the arm over -x, behind the table's back edge (tcp at
 //     about (-0.30, -0.11, 0.23)). kTabletopReadyQ is the same pose panned by pi: the tool points
 //     down over the reach region (tcp at about (0.30, 0.11, 0.23)). Neither touches the table.
-//   * Camera "front": fixed, at world (1.05, 0, 0.50), looking at (0.30, 0, 0.05) (the middle of the
-//     reach region), fovy 45 deg, image right = world +y. It looks down its own -z with y up
-//     (MuJoCo's convention; the OpenCV conversion lives in sim_backend/render, not here).
+//   * Camera "front": fixed, at world (0.30, -0.75, 0.75) (kFrontCameraPos), looking at (0.30, 0, 0.05)
+//     (the middle of the reach region), fovy 45 deg, image right = world +x (the robot on the left).
+//     Mounted as a cell would mount one: on a post at the table's -y side, level with the reach
+//     region, looking down 43 deg. Side grasps face diagonally back towards the robot (reachable_yaw
+//     below), so a camera across the table from the robot sees them from behind their object (the
+//     former camera at (1.05, 0, 0.50): mug handle 0 %, thermos body 21 % of the pre-grasp frames
+//     showed the grasp directly) and one behind the robot sees the gripper's back cover them the
+//     whole approach (over the shoulder at (-0.20, 0.45, 0.75): handles 45-57 %); from the side it
+//     sees every handle, rim and cap directly (100 %) and the thermos body's robot-facing side in
+//     about 2 of 3 frames (collect's dataset.json reports it per affordance). It looks down its own
+//     -z with y up (MuJoCo's convention; the OpenCV conversion lives in sim_backend/render, not here).
 //
 // Names in the compiled model:
 //   body "object" with free joint "object_free"; visual mesh geom "object_visual" (group 1,
@@ -106,6 +114,9 @@ inline constexpr const char* kObjectCenterSite = "object_center";
 inline constexpr const char* kTableBody = "table";
 inline constexpr const char* kTableTopGeom = "table_top";
 inline constexpr const char* kFrontCamera = "front";
+// Where camera "front" is and what it looks at (world frame, metres): see the layout notes above.
+inline constexpr std::array<double, 3> kFrontCameraPos = {0.30, -0.75, 0.75};
+inline constexpr std::array<double, 3> kFrontCameraTarget = {0.30, 0.0, 0.05};
 // "grasp_<affordance>", e.g. grasp_site_name("handle") == "grasp_handle".
 std::string grasp_site_name(const std::string& affordance);
 

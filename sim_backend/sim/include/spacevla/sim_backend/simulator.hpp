@@ -11,8 +11,16 @@
 // radius place_radius_m), where the object's centre should end.
 //
 // Cameras (each observation carries the camera model in the projection library's convention):
-//   static   the scene's fixed "front" camera;
-//   orbit    circles the reach region's centre, one revolution per orbit_period_s;
+//   static   the scene's fixed "front" camera, mounted as a cell would mount it: on a post at the
+//            table's side, level with the reach region, 0.75 m up, looking down ~43 deg at it
+//            (tabletop.hpp). Side grasps face back towards the robot (reachable_yaw), so a camera
+//            across the table from the robot sees them from behind their object, and one behind the
+//            robot sees the gripper's back cover them all the approach long; from the side it sees
+//            most of them directly, the gripper coming in across its view;
+//   orbit    a camera on a curved rail around that side: it swings along an arc of the circle
+//            through the front camera's azimuth (orbit_radius_m out, orbit_height_m up, centred on
+//            the reach region), +-orbit_half_arc_rad, there and back once per orbit_period_s,
+//            starting at the front camera's azimuth;
 //   jitter   the front camera shaken by seeded hand-held noise (a few mm, a fraction of a degree);
 //   scripted a path file: one "eye_x eye_y eye_z target_x target_y target_z" line per control step
 //            (metres, world frame), the last line held.
@@ -51,9 +59,13 @@ struct SimOptions {
   int multisamples = 0;
   double grasp_radius_m = 0.02;
   double place_radius_m = 0.03;
-  double orbit_radius_m = 0.75;  // horizontal distance of the orbiting camera from the region centre
-  double orbit_height_m = 0.45;
+  // The orbiting camera (see the notes at the top): on a circle orbit_radius_m out from the reach
+  // region's centre, orbit_height_m above it, swinging orbit_half_arc_rad either side of the
+  // front camera's azimuth, one swing there and back per orbit_period_s.
+  double orbit_radius_m = 0.75;
+  double orbit_height_m = 0.70;
   double orbit_period_s = 20.0;
+  double orbit_half_arc_rad = 0.785;  // 45 deg: from diagonally behind the robot to diagonally in front
   double fovy_deg = 45.0;
   TaskRules rules;
 };
