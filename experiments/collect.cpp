@@ -43,6 +43,9 @@ using nlohmann::json;
 namespace {
 
 constexpr uint64_t kAttemptStride = uint64_t{1} << 32;
+// A grasp mark counts as directly visible when at least half of its footprint is seen directly (a
+// glimpse of a pixel or two past an occluder is not).
+constexpr double kDirectlyVisibleFraction = 0.5;
 constexpr const char* kConfigFile = "collect_config.json";
 
 std::string utc_timestamp() {
@@ -220,7 +223,7 @@ class Worker {
             for (const v1::AnchorMask& m : r.masks.masks()) {
               if (m.kind() != v1::GRASP) continue;
               intent.shown_frames += m.pixel_count() + m.hidden_pixel_count() > 0;  // GHOST draws both
-              intent.visible_frames += m.pixel_count() > 0;
+              intent.visible_frames += m.visible_fraction() >= kDirectlyVisibleFraction;
             }
           }
           frames.push_back({{"step", k}, {"camera", camera_json(r.obs.camera)}, {"masks", masks}});

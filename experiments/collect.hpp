@@ -62,7 +62,8 @@ struct CollectOptions {
 };
 
 // How often an episode's grasp intent reaches the policy's image before the grasp (the frames where
-// the scene is PRE_GRASP): shown in any form (visible or ghosted pixels drawn) and directly visible.
+// the scene is PRE_GRASP): shown in any form (visible or ghosted pixels drawn) and directly visible
+// (at least half of the mark's footprint seen directly: visible_fraction >= 0.5).
 struct IntentCounts {
   long pre_grasp_frames = 0;
   long shown_frames = 0;

@@ -68,6 +68,10 @@ void validate(const DemoOptions& o) {
   }
   if (o.max_steps < 1 || o.max_steps > 999) throw std::invalid_argument("--max-steps: must be in [1, 999]");
   if (o.tiles < 1 || o.tiles > 48) throw std::invalid_argument("--tiles: must be in [1, 48]");
+  if (o.sheet_steps.size() > 48) throw std::invalid_argument("--sheet-steps: at most 48 steps");
+  for (int step : o.sheet_steps) {
+    if (step < 0) throw std::invalid_argument("--sheet-steps: " + std::to_string(step) + " is not a step (>= 0)");
+  }
   if (!(o.alpha > 0 && o.alpha <= 1)) throw std::invalid_argument("--alpha: must be in (0, 1]");
   if (!(o.expert_step_m >= 0.005 && o.expert_step_m <= 0.04)) {
     throw std::invalid_argument("--expert-step: must be in [0.005, 0.04] m");
@@ -146,6 +150,7 @@ struct TileSource {
   int step = 0;
   bool post_grasp = false;
   std::string phase;
+  int hidden_px = 0;  // drawn anchors' hidden pixels (ghosted by default)
 };
 
 cv::Mat3b captioned(const TileSource& t) {
@@ -164,6 +169,11 @@ cv::Mat3b captioned(const TileSource& t) {
   x += cv::getTextSize(stage, cv::FONT_HERSHEY_SIMPLEX, font, 1, nullptr).width + 12;
   cv::putText(tile, t.phase, cv::Point(x, baseline), cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(200, 200, 200), 1,
               cv::LINE_AA);
+  if (t.hidden_px > 0) {  // part of a mark is behind something (the arm, the object): say so
+    x += cv::getTextSize(t.phase, cv::FONT_HERSHEY_SIMPLEX, font, 1, nullptr).width + 12;
+    cv::putText(tile, std::to_string(t.hidden_px) + " hidden", cv::Point(x, baseline), cv::FONT_HERSHEY_SIMPLEX,
+                font, cv::Scalar(240, 210, 90), 1, cv::LINE_AA);
+  }
   return tile;
 }
 
@@ -308,6 +318,7 @@ int run_demo(const DemoOptions& options) {
     pj::write_png_rgb((out / name).string(), marked);
     video.write(marked);
     TileSource tile{cv::Mat3b(), k, post_grasp, r.expert_phase};
+    for (const v1::AnchorMask& m : masks.masks()) tile.hidden_px += static_cast<int>(m.hidden_pixel_count());
     cv::resize(marked, tile.image, cv::Size(), tile_scale, tile_scale, tile_scale < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
     frames_for_sheet.push_back(std::move(tile));
 
@@ -341,7 +352,15 @@ int run_demo(const DemoOptions& options) {
 
   // 4. The contact sheet: tiles spread over the episode, captioned with step, stage and expert phase.
   std::vector<cv::Mat3b> tiles;
-  for (int i : pick_tiles(n, options.tiles, first_post_grasp)) tiles.push_back(captioned(frames_for_sheet[i]));
+  std::vector<int> picks = pick_tiles(n, options.tiles, first_post_grasp);
+  if (!options.sheet_steps.empty()) {
+    picks.clear();
+    for (int step : options.sheet_steps) {
+      if (step >= 0 && step < n) picks.push_back(step);  // steps past the episode's end are left out
+    }
+    if (picks.empty()) picks = pick_tiles(n, options.tiles, first_post_grasp);
+  }
+  for (int i : picks) tiles.push_back(captioned(frames_for_sheet[i]));
   std::ostringstream title;
   const sb::EpisodeInfo& episode = sim.episode();
   title << "SpaceVLA demo: " << episode.object << " " << episode.affordance << ", seed " << episode.seed << ", "

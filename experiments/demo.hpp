@@ -14,6 +14,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace spacevla::experiments {
 
@@ -40,6 +41,7 @@ struct DemoOptions {
   double alpha = 0.5;
   std::string hidden = "ghost";  // ghost | hide | solid: how the hidden part of an anchor is drawn
   int tiles = 12;                // contact-sheet tiles
+  std::vector<int> sheet_steps;  // the contact sheet's steps instead of `tiles` spread ones (when given)
   bool quiet = false;            // no per-step lines on stdout
 };
 

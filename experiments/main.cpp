@@ -44,6 +44,9 @@ int main(int argc, char** argv) {
   demo_cmd->add_option("--expert-step", demo.expert_step_m, "expert translation per step, metres")
       ->capture_default_str();
   demo_cmd->add_option("--tiles", demo.tiles, "contact-sheet tiles across the episode")->capture_default_str();
+  demo_cmd->add_option("--sheet-steps", demo.sheet_steps,
+                       "the contact sheet shows these steps (e.g. 20,60,90) instead of --tiles spread over the episode")
+      ->delimiter(',');
   demo_cmd->add_option("--alpha", demo.alpha, "anchor colour blend weight in (0, 1]")->capture_default_str();
   demo_cmd->add_option("--hidden", demo.hidden,
                        "hidden part of an anchor (behind the arm, the object...): ghost (hatched + outlined), hide, or "

@@ -13,6 +13,7 @@
 #include "anchored_episode.hpp"
 #include "collect.hpp"
 #include "dataset_stats.hpp"
+#include "spacevla/projection/overlay.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -150,10 +151,29 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
     EXPECT_EQ(ann["grasp_anchor"]["parent_object_id"], "object");
     EXPECT_EQ(ann["place_anchor"]["parent_object_id"], "table");
     ASSERT_EQ(ann["frames"].size(), static_cast<size_t>(frames));
-    int pre = 0, post = 0;
+    int pre = 0, post = 0, grasp_shown = 0, grasp_visible = 0;
     for (size_t k = 0; k < trajectory.size(); ++k) {
       std::set<std::string> kinds;
-      for (const json& m : ann["frames"][k]["masks"]) kinds.insert(m["kind"].get<std::string>());
+      for (const json& m : ann["frames"][k]["masks"]) {
+        kinds.insert(m["kind"].get<std::string>());
+        // The masks themselves: visible and hidden pixels, each an RLE over its own tight box.
+        for (const char* part : {"", "hidden_"}) {
+          const json& box = m[std::string(part) + "bbox"];
+          const cv::Rect rect(box[0].get<int>(), box[1].get<int>(), box[2].get<int>(), box[3].get<int>());
+          const int count = m[std::string(part) + "pixel_count"].get<int>();
+          const std::vector<uint32_t> runs = m[std::string(part) + "rle"].get<std::vector<uint32_t>>();
+          if (count == 0) {
+            EXPECT_TRUE(runs.empty()) << "frame " << k;
+            continue;
+          }
+          EXPECT_TRUE((rect & cv::Rect(0, 0, 96, 96)) == rect) << "frame " << k;
+          EXPECT_EQ(cv::countNonZero(spacevla::projection::rle_decode(rect, runs)), count) << "frame " << k;
+        }
+        if (m["kind"] == "GRASP") {
+          grasp_shown += m["pixel_count"].get<int>() + m["hidden_pixel_count"].get<int>() > 0;
+          grasp_visible += m["visible_fraction"].get<double>() >= 0.5;
+        }
+      }
       EXPECT_TRUE(kinds.count("PLACE")) << "frame " << k;
       if (trajectory[k]["stage"] == "PRE_GRASP") {
         ++pre;
@@ -165,6 +185,12 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
     }
     EXPECT_GT(pre, 10);
     EXPECT_GT(post, 10);
+    // The statistic metadata.json reports: the grasp mark in every pre-grasp frame (ghosted where hidden).
+    EXPECT_EQ(meta["grasp_intent"]["pre_grasp_frames"], pre);
+    EXPECT_EQ(meta["grasp_intent"]["shown_frames"], grasp_shown);
+    EXPECT_EQ(meta["grasp_intent"]["visible_frames"], grasp_visible);
+    // At this test's 96x96 a 2 cm mark on a 4 mm rim can fall between pixel centres for a frame or two.
+    EXPECT_GE(grasp_shown, 0.9 * pre);
     if (std::binary_search(train.begin(), train.end(), index)) {
       for (const json& s : samples) train_actions.push_back(s["action"].get<ex::ActionRow>());
     }
@@ -174,6 +200,19 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
   const json manifest = read_json(fs::path(o.out_dir) / "dataset.json");
   EXPECT_EQ(manifest["train_episodes"], 2);
   EXPECT_EQ(manifest["val_episodes"], 1);
+  // Per affordance, the grasp intent over the pre-grasp frames: shown in (nearly) every one.
+  long intent_frames = 0;
+  for (const auto& [affordance, entry] : manifest["per_affordance"].items()) {
+    SCOPED_TRACE(affordance);
+    ASSERT_TRUE(entry.contains("grasp_intent"));
+    EXPECT_GE(entry["grasp_intent"]["shown_fraction"].get<double>(), 0.9);
+    EXPECT_GE(entry["grasp_intent"]["visible_fraction"].get<double>(), 0.0);
+    EXPECT_LE(entry["grasp_intent"]["visible_fraction"].get<double>(), 1.0);
+    intent_frames += entry["grasp_intent"]["pre_grasp_frames"].get<long>();
+    ASSERT_TRUE(first.intent.count(affordance));
+    EXPECT_EQ(first.intent.at(affordance).pre_grasp_frames, entry["grasp_intent"]["pre_grasp_frames"].get<long>());
+  }
+  EXPECT_GT(intent_frames, 30);
   const std::vector<json> train_rows = read_jsonl(fs::path(o.out_dir) / "openvla_train.jsonl");
   const std::vector<json> val_rows = read_jsonl(fs::path(o.out_dir) / "openvla_val.jsonl");
   EXPECT_EQ(train_rows.size(), train_actions.size());

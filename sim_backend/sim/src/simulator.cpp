@@ -209,7 +209,8 @@ projection::Isometry3d Simulator::camera_pose(int step_index) {
   switch (config_.camera_motion) {
     case CameraMotion::kOrbit: {
       const double theta_front = std::atan2(kFrontCameraPos[1] - kLookAt.y(), kFrontCameraPos[0] - kLookAt.x());
-      const double theta = theta_front + options_.orbit_half_arc_rad * std::sin(2.0 * M_PI * t / options_.orbit_period_s);
+      // First towards the robot's back (decreasing azimuth), then past the front camera to the far side.
+      const double theta = theta_front - options_.orbit_half_arc_rad * std::sin(2.0 * M_PI * t / options_.orbit_period_s);
       const Eigen::Vector3d eye = kLookAt + Eigen::Vector3d(options_.orbit_radius_m * std::cos(theta),
                                                             options_.orbit_radius_m * std::sin(theta),
                                                             options_.orbit_height_m);

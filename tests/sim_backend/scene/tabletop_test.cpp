@@ -540,6 +540,8 @@ TEST(Tabletop, FrontCameraSeesTheReachRegion) {
     EXPECT_LT(std::abs(p.x() / -p.z()), tan_half_x) << w.transpose();
     EXPECT_LT(std::abs(p.y() / -p.z()), tan_half_y) << w.transpose();
   }
-  // Image right is world +x (the camera looks across the table from its -y side, the robot on the left).
-  EXPECT_GT(R.col(0).x(), 0.99);
+  // Image right is mostly world +x (the camera looks across the table from beside the robot's base,
+  // the robot on the left).
+  EXPECT_GT(R.col(0).x(), 0.85);
+  EXPECT_NEAR(R.col(0).z(), 0.0, 1e-9);
 }

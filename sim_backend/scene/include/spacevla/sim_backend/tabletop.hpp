@@ -26,17 +26,18 @@
 //   * Home: kUr3HomeQ (ur3_model.hpp) has the arm over -x, behind the table's back edge (tcp at
 //     about (-0.30, -0.11, 0.23)). kTabletopReadyQ is the same pose panned by pi: the tool points
 //     down over the reach region (tcp at about (0.30, 0.11, 0.23)). Neither touches the table.
-//   * Camera "front": fixed, at world (0.30, -0.75, 0.75) (kFrontCameraPos), looking at (0.30, 0, 0.05)
-//     (the middle of the reach region), fovy 45 deg, image right = world +x (the robot on the left).
-//     Mounted as a cell would mount one: on a post at the table's -y side, level with the reach
-//     region, looking down 43 deg. Side grasps face diagonally back towards the robot (reachable_yaw
-//     below), so a camera across the table from the robot sees them from behind their object (the
-//     former camera at (1.05, 0, 0.50): mug handle 0 %, thermos body 21 % of the pre-grasp frames
-//     showed the grasp directly) and one behind the robot sees the gripper's back cover them the
-//     whole approach (over the shoulder at (-0.20, 0.45, 0.75): handles 45-57 %); from the side it
-//     sees every handle, rim and cap directly (100 %) and the thermos body's robot-facing side in
-//     about 2 of 3 frames (collect's dataset.json reports it per affordance). It looks down its own
-//     -z with y up (MuJoCo's convention; the OpenCV conversion lives in sim_backend/render, not here).
+//   * Camera "front": fixed, at world (0.0, -0.60, 0.80) (kFrontCameraPos), looking at (0.30, 0, 0.05)
+//     (the middle of the reach region), fovy 45 deg; image right is world (0.89, -0.45, 0) (the robot
+//     on the left). Mounted as a cell would mount one: on a post beside the robot's base at the
+//     table's -y side, looking down 48 deg across the reach region. Side grasps face diagonally back
+//     towards the robot (reachable_yaw below), so a camera across the table from the robot sees them
+//     from behind their object (the former camera at (1.05, 0, 0.50): the mug handle directly
+//     visible, at least half of its mark, in 52 % of the episodes' start frames, the pot handles in
+//     31-36 %, the thermos body in 0 %), while this one sees them all (100 % of the handles, 58 % of
+//     the thermos bodies whose robot-facing side turns away from it). Over the expert's pre-grasp
+//     frames the descending gripper covers part of the approach (collect reports both figures per
+//     affordance). It looks down its own -z with y up (MuJoCo's convention; the OpenCV conversion
+//     lives in sim_backend/render, not here).
 //
 // Names in the compiled model:
 //   body "object" with free joint "object_free"; visual mesh geom "object_visual" (group 1,
@@ -115,7 +116,7 @@ inline constexpr const char* kTableBody = "table";
 inline constexpr const char* kTableTopGeom = "table_top";
 inline constexpr const char* kFrontCamera = "front";
 // Where camera "front" is and what it looks at (world frame, metres): see the layout notes above.
-inline constexpr std::array<double, 3> kFrontCameraPos = {0.30, -0.75, 0.75};
+inline constexpr std::array<double, 3> kFrontCameraPos = {0.0, -0.60, 0.80};
 inline constexpr std::array<double, 3> kFrontCameraTarget = {0.30, 0.0, 0.05};
 // "grasp_<affordance>", e.g. grasp_site_name("handle") == "grasp_handle".
 std::string grasp_site_name(const std::string& affordance);

@@ -11,9 +11,9 @@
 // radius place_radius_m), where the object's centre should end.
 //
 // Cameras (each observation carries the camera model in the projection library's convention):
-//   static   the scene's fixed "front" camera, mounted as a cell would mount it: on a post at the
-//            table's side, level with the reach region, 0.75 m up, looking down ~43 deg at it
-//            (tabletop.hpp). Side grasps face back towards the robot (reachable_yaw), so a camera
+//   static   the scene's fixed "front" camera, mounted as a cell would mount it: on a post beside the
+//            robot's base at the table's -y side, 0.8 m up, looking down ~48 deg across the reach
+//            region (tabletop.hpp). Side grasps face back towards the robot (reachable_yaw), so a camera
 //            across the table from the robot sees them from behind their object, and one behind the
 //            robot sees the gripper's back cover them all the approach long; from the side it sees
 //            most of them directly, the gripper coming in across its view;
@@ -62,8 +62,8 @@ struct SimOptions {
   // The orbiting camera (see the notes at the top): on a circle orbit_radius_m out from the reach
   // region's centre, orbit_height_m above it, swinging orbit_half_arc_rad either side of the
   // front camera's azimuth, one swing there and back per orbit_period_s.
-  double orbit_radius_m = 0.75;
-  double orbit_height_m = 0.70;
+  double orbit_radius_m = 0.67;
+  double orbit_height_m = 0.75;
   double orbit_period_s = 20.0;
   double orbit_half_arc_rad = 0.785;  // 45 deg: from diagonally behind the robot to diagonally in front
   double fovy_deg = 45.0;
