@@ -302,8 +302,8 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
   }
   EXPECT_EQ(footprint_mismatch, 0) << "depth moves pixels from visible to hidden, never drops or adds one";
   EXPECT_GE(compared, 60);
-  EXPECT_GE(arm_in_front, 5) << "the episodes must put the arm in front of a mark";
-  EXPECT_GE(arm_compared, 2) << "... and some of those marks must stay partly visible";
+  EXPECT_GE(arm_in_front, 20) << "the episodes must put the arm in front of a mark";
+  EXPECT_GE(arm_compared, 5) << "... and some of those marks must stay partly visible";
   std::cout << "simulator episodes: compared " << compared << " visible masks, lowest IoU " << min_iou << "; "
             << arm_in_front << " with the arm in front of the mark (" << arm_compared
             << " of them partly visible, lowest IoU there " << min_iou_arm << ")\n";
