@@ -45,6 +45,9 @@ using nlohmann::json;
 namespace {
 
 constexpr uint64_t kAttemptStride = uint64_t{1} << 32;
+// A grasp mark counts as directly visible when at least half of its footprint is seen directly (a
+// glimpse of a pixel or two past an occluder is not).
+constexpr double kDirectlyVisibleFraction = 0.5;
 constexpr const char* kConfigFile = "collect_config.json";
 constexpr const char* kCreatedKey = "created_utc";  // in collect_config.json: names the episode directories
 
@@ -220,6 +223,7 @@ class Worker {
       const std::string id = "ds" + created_utc_ + "_s" + std::to_string(seed);
       marker_->set_anchor_ids(id + "_grasp", id + "_place");
     }
+    IntentCounts intent;  // this episode's grasp intent before the grasp
     const RolloutResult result = run_expert_episode(
         sim_, config, marker_.get(), expert, options_.max_steps, [&](const StepRecord& r) {
           const int k = r.obs.step_index;
@@ -241,6 +245,14 @@ class Worker {
           trajectory << row.dump() << '\n';
           json masks = json::array();
           for (const v1::AnchorMask& m : r.masks.masks()) masks.push_back(mask_json(m));
+          if (options_.anchors && r.masks.stage() != v1::POST_GRASP) {
+            ++intent.pre_grasp_frames;
+            for (const v1::AnchorMask& m : r.masks.masks()) {
+              if (m.kind() != v1::GRASP) continue;
+              intent.shown_frames += m.pixel_count() + m.hidden_pixel_count() > 0;  // GHOST draws both
+              intent.visible_frames += m.visible_fraction() >= kDirectlyVisibleFraction;
+            }
+          }
           frames.push_back({{"step", k}, {"camera", camera_json(r.obs.camera)}, {"masks", masks}});
           if (r.has_action) {
             train << json{{"image", "frames/marked/" + name}, {"instruction", instruction}, {"action", r.action}}.dump()
@@ -304,6 +316,10 @@ class Worker {
                       {{"clamped_steps", result.clamped_steps},
                        {"speed_limited_steps", result.speed_limited_steps},
                        {"reanchored_steps", result.reanchored_steps}}},
+                     {"grasp_intent", options_.anchors ? json{{"pre_grasp_frames", intent.pre_grasp_frames},
+                                                             {"shown_frames", intent.shown_frames},
+                                                             {"visible_frames", intent.visible_frames}}
+                                                       : json(nullptr)},
                      {"events", events_json(ev)},
                      {"action_convention", kActionConvention}};
     write_text(dir / "metadata.json", metadata.dump(2) + "\n");
@@ -379,6 +395,7 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
   int train_count = 0, val_count = 0;
   summary->frames = 0;
   summary->failed_episodes = 0;
+  summary->intent.clear();
   for (const auto& [index, name] : episodes) {
     if (index >= o.episodes) continue;  // collected by a larger earlier run: not part of this dataset
     const json meta = read_json(out_dir / name / "metadata.json");
@@ -386,9 +403,19 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
     const bool ok = meta.at("expert_success").get<bool>();
     summary->frames += meta.at("frames").get<long>();
     summary->failed_episodes += !ok;
-    auto& pa = per_affordance[meta.at("object").get<std::string>() + "/" + meta.at("affordance").get<std::string>()];
+    const std::string affordance = meta.at("object").get<std::string>() + "/" + meta.at("affordance").get<std::string>();
+    auto& pa = per_affordance[affordance];
     pa.first += ok;
     ++pa.second;
+    if (ok && meta.contains("grasp_intent") && meta.at("grasp_intent").is_object()) {
+      const json& gi = meta.at("grasp_intent");
+      IntentCounts& c = summary->intent[affordance];
+      c.pre_grasp_frames += gi.at("pre_grasp_frames").get<long>();
+      c.shown_frames += gi.at("shown_frames").get<long>();
+      c.visible_frames += gi.at("visible_frames").get<long>();
+      ++c.episodes;
+      c.episodes_never_visible += gi.at("visible_frames").get<long>() == 0;
+    }
     manifest.push_back({{"episode", index},
                         {"directory", name},
                         {"split", ok ? (is_train ? "train" : "val") : "excluded"},
@@ -467,7 +494,19 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
                     {"episodes_drift_over_1cm", episodes_drift_over_1cm}};
   }
   json affordances = json::object();
-  for (const auto& [k, v] : per_affordance) affordances[k] = {{"expert_success", v.first}, {"episodes", v.second}};
+  for (const auto& [k, v] : per_affordance) {
+    affordances[k] = {{"expert_success", v.first}, {"episodes", v.second}};
+    // The grasp intent over the successful episodes' pre-grasp frames: shown in any form (the
+    // ghost included) and directly visible.
+    if (auto it = summary->intent.find(k); it != summary->intent.end() && it->second.pre_grasp_frames > 0) {
+      const IntentCounts& c = it->second;
+      affordances[k]["grasp_intent"] = {
+          {"pre_grasp_frames", c.pre_grasp_frames},
+          {"shown_fraction", static_cast<double>(c.shown_frames) / c.pre_grasp_frames},
+          {"visible_fraction", static_cast<double>(c.visible_frames) / c.pre_grasp_frames},
+          {"episodes_never_visible", c.episodes_never_visible}};
+    }
+  }
   write_text(out_dir / "dataset.json",
              json{{"name", dataset_key(o)},
                   {"config", config_json(o)},

@@ -39,11 +39,11 @@ constexpr double kControlHz = 10.0;      // the simulator's control rate: the vi
 constexpr int kTileWidth = 320;          // contact-sheet tiles are scaled to this width
 constexpr int kCaptionPx = 22;           // caption strip under each tile
 constexpr int kSheetColumns = 4;
-// The orbiting camera: closer than the simulator's default orbit (0.75 m out, 0.45 m up, 20 s a turn),
-// so the 2 cm grasp decal is larger in the frame, and slower, so the ~8 s episode sweeps ~100 degrees
-// (front to the left side) instead of ending behind the arm.
-constexpr double kOrbitRadiusM = 0.60;
-constexpr double kOrbitHeightM = 0.42;
+// The orbiting camera: closer than the simulator's default orbit (0.75 m out, 0.70 m up, a 45 deg
+// swing either side of the front camera every 20 s), so the 2 cm grasp decal is larger in the frame,
+// and slower, so the ~15 s episode swings out to one side and back once.
+constexpr double kOrbitRadiusM = 0.55;
+constexpr double kOrbitHeightM = 0.55;
 constexpr double kOrbitPeriodS = 30.0;
 
 double ms_since(Clock::time_point t0) {
@@ -62,12 +62,17 @@ sb::CameraMotion parse_camera(const std::string& camera) {
 
 void validate(const DemoOptions& o) {
   parse_mask_mode(o.mode);
+  parse_hidden_policy(o.hidden);
   parse_camera(o.camera);
   if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1920) {
     throw std::invalid_argument("--size: width and height must be in [16, 1920]");
   }
   if (o.max_steps < 1 || o.max_steps > 999) throw std::invalid_argument("--max-steps: must be in [1, 999]");
   if (o.tiles < 1 || o.tiles > 48) throw std::invalid_argument("--tiles: must be in [1, 48]");
+  if (o.sheet_steps.size() > 48) throw std::invalid_argument("--sheet-steps: at most 48 steps");
+  for (int step : o.sheet_steps) {
+    if (step < 0) throw std::invalid_argument("--sheet-steps: " + std::to_string(step) + " is not a step (>= 0)");
+  }
   if (!(o.alpha > 0 && o.alpha <= 1)) throw std::invalid_argument("--alpha: must be in (0, 1]");
   if (!(o.expert_step_m >= 0.005 && o.expert_step_m <= 0.04)) {
     throw std::invalid_argument("--expert-step: must be in [0.005, 0.04] m");
@@ -153,6 +158,7 @@ struct TileSource {
   int step = 0;
   bool post_grasp = false;
   std::string phase;
+  int hidden_px = 0;  // drawn anchors' hidden pixels (ghosted by default)
 };
 
 cv::Mat3b captioned(const TileSource& t) {
@@ -171,6 +177,11 @@ cv::Mat3b captioned(const TileSource& t) {
   x += cv::getTextSize(stage, cv::FONT_HERSHEY_SIMPLEX, font, 1, nullptr).width + 12;
   cv::putText(tile, t.phase, cv::Point(x, baseline), cv::FONT_HERSHEY_SIMPLEX, font, cv::Scalar(200, 200, 200), 1,
               cv::LINE_AA);
+  if (t.hidden_px > 0) {  // part of a mark is behind something (the arm, the object): say so
+    x += cv::getTextSize(t.phase, cv::FONT_HERSHEY_SIMPLEX, font, 1, nullptr).width + 12;
+    cv::putText(tile, std::to_string(t.hidden_px) + " hidden", cv::Point(x, baseline), cv::FONT_HERSHEY_SIMPLEX,
+                font, cv::Scalar(240, 210, 90), 1, cv::LINE_AA);
+  }
   return tile;
 }
 
@@ -248,11 +259,13 @@ int run_demo(const DemoOptions& options) {
   config.camera_motion = parse_camera(options.camera);
   config.width = options.width;
   config.height = options.height;
+  config.want_depth = true;  // sent with RenderMasks: the arm hides the marks behind it
   sb::ExpertConfig expert;
   expert.max_step_m = options.expert_step_m;
   MarkerOptions marker_options;
   marker_options.mode = parse_mask_mode(options.mode);
   marker_options.alpha = options.alpha;
+  marker_options.hidden = parse_hidden_policy(options.hidden);
   AnchorMarker marker(client, "demo", marker_options);
 
   // 3. Outputs written per step.
@@ -313,6 +326,7 @@ int run_demo(const DemoOptions& options) {
     pj::write_png_rgb((out / name).string(), marked);
     video.write(marked);
     TileSource tile{cv::Mat3b(), k, post_grasp, r.expert_phase};
+    for (const v1::AnchorMask& m : masks.masks()) tile.hidden_px += static_cast<int>(m.hidden_pixel_count());
     cv::resize(marked, tile.image, cv::Size(), tile_scale, tile_scale, tile_scale < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
     frames_for_sheet.push_back(std::move(tile));
 
@@ -329,7 +343,8 @@ int run_demo(const DemoOptions& options) {
          << step_ms << " ms  masks " << std::setw(5) << render_ms << " ms";
     for (const v1::AnchorMask& m : masks.masks()) {
       const std::string kind = m.kind() == v1::GRASP ? "grasp" : "place";
-      line << "  " << kind << " " << std::setw(5) << m.pixel_count() << " px vis " << m.visible_fraction()
+      line << "  " << kind << " " << std::setw(5) << m.pixel_count() << "+" << std::setw(4) << std::left
+           << m.hidden_pixel_count() << std::right << " hidden px vis " << m.visible_fraction()
            << (m.occluded() ? " (occl)" : "");
       row[kind] = mask_json(m);
     }
@@ -345,7 +360,15 @@ int run_demo(const DemoOptions& options) {
 
   // 4. The contact sheet: tiles spread over the episode, captioned with step, stage and expert phase.
   std::vector<cv::Mat3b> tiles;
-  for (int i : pick_tiles(n, options.tiles, first_post_grasp)) tiles.push_back(captioned(frames_for_sheet[i]));
+  std::vector<int> picks = pick_tiles(n, options.tiles, first_post_grasp);
+  if (!options.sheet_steps.empty()) {
+    picks.clear();
+    for (int step : options.sheet_steps) {
+      if (step >= 0 && step < n) picks.push_back(step);  // steps past the episode's end are left out
+    }
+    if (picks.empty()) picks = pick_tiles(n, options.tiles, first_post_grasp);
+  }
+  for (int i : picks) tiles.push_back(captioned(frames_for_sheet[i]));
   std::ostringstream title;
   const sb::EpisodeInfo& episode = sim.episode();
   title << "SpaceVLA demo: " << episode.object << " " << episode.affordance << ", seed " << episode.seed << ", "

@@ -88,6 +88,7 @@ struct AnchorEngine::SceneState {
   pj::FixedMaskStore fixed;
   std::vector<uint32_t> runs;
   cv::Mat3b frame;
+  std::vector<float> depth_m;  // the request's observed depth, validated
 
   int index(const std::string& object_id) const { return rays.find(object_id); }
 
@@ -757,6 +758,38 @@ Status decode_frame(const v1::Image& image, int width, int height, cv::Mat3b* fr
                  " is not RAW_RGB8 or PNG");
 }
 
+// Copies the optional observed depth into `depth_m` (camera size, RAW_DEPTH32F), rejecting what
+// would make occlusion meaningless: the wrong size or encoding, NaN, negative or -inf values. 0
+// (unknown) and +inf (nothing seen) are kept: they hide nothing.
+Status decode_depth(const v1::Image& image, int width, int height, std::vector<float>* depth_m) {
+  static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "RAW_DEPTH32F is little-endian float32");
+  if (image.encoding() != v1::Image::RAW_DEPTH32F) {
+    return invalid("depth.encoding: " + v1::Image::Encoding_Name(image.encoding()) + " (" +
+                   std::to_string(image.encoding()) + ") is not RAW_DEPTH32F");
+  }
+  if (image.width() != static_cast<uint32_t>(width) || image.height() != static_cast<uint32_t>(height)) {
+    return invalid("depth: " + std::to_string(image.width()) + "x" + std::to_string(image.height()) +
+                   " does not match camera.intrinsics " + std::to_string(width) + "x" + std::to_string(height));
+  }
+  const size_t n = static_cast<size_t>(width) * height;
+  if (image.data().size() != n * sizeof(float)) {
+    return invalid("depth.data: " + std::to_string(image.data().size()) + " bytes, expected " +
+                   std::to_string(n * sizeof(float)) + " for RAW_DEPTH32F " + std::to_string(width) + "x" +
+                   std::to_string(height));
+  }
+  depth_m->resize(n);
+  std::memcpy(depth_m->data(), image.data().data(), n * sizeof(float));
+  for (size_t i = 0; i < n; ++i) {
+    const float d = (*depth_m)[i];
+    if (d >= 0.0f) continue;  // false for NaN and negatives
+    std::ostringstream msg;
+    msg << "depth.data: pixel (" << i % static_cast<size_t>(width) << ", " << i / static_cast<size_t>(width)
+        << ") is " << d << (std::isnan(d) ? "" : " m") << "; depth must be >= 0 metres (0 = unknown, +inf = nothing seen)";
+    return invalid(msg.str());
+  }
+  return Status::OK;
+}
+
 }  // namespace
 
 Status AnchorEngine::check_image_size(const v1::Intrinsics& k, const std::string& field) const {
@@ -785,7 +818,17 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (!(std::isfinite(alpha) && alpha > 0.0 && alpha <= 1.0)) {
     return invalid("overlay.alpha: " + std::to_string(req.overlay().alpha()) + " must be in (0, 1]");
   }
+  if (!v1::HiddenPolicy_IsValid(req.hidden())) {
+    return invalid("hidden: " + std::to_string(req.hidden()) + " is not a HiddenPolicy (GHOST, HIDE or SOLID)");
+  }
+  const double depth_tolerance_m = req.depth_tolerance_m() == 0.0 ? pj::kDefaultDepthTolerance_m : req.depth_tolerance_m();
+  if (!(std::isfinite(depth_tolerance_m) && depth_tolerance_m > 0.0 && depth_tolerance_m <= 1.0)) {
+    return invalid("depth_tolerance_m: " + std::to_string(req.depth_tolerance_m()) + " must be in [0, 1] metres");
+  }
   pj::OverlayStyle style;
+  style.hidden = req.hidden() == v1::HIDE ? pj::HiddenPolicy::kHide
+                 : req.hidden() == v1::SOLID ? pj::HiddenPolicy::kSolid
+                                             : pj::HiddenPolicy::kGhost;
   for (const auto& [has, hex, name, rgb] :
        {std::tuple{req.overlay().has_grasp_rgb(), req.overlay().grasp_rgb(), "grasp_rgb", &style.grasp_rgb},
         std::tuple{req.overlay().has_place_rgb(), req.overlay().place_rgb(), "place_rgb", &style.place_rgb}}) {
@@ -803,10 +846,29 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
                    " is not RAW_RGB8 or PNG");
   }
   const int W = camera.intrinsics.width, H = camera.intrinsics.height;
+  // Buffers sized for an unusually large frame are freed when the call ends, however it ends.
+  struct ReleaseLargeBuffers {
+    SceneState* state;
+    bool large;
+    ~ReleaseLargeBuffers() {
+      if (!large) return;
+      state->renderer.release();
+      state->mask = pj::AnchorMask{};
+      state->frame.release();
+      std::vector<uint32_t>().swap(state->runs);
+      std::vector<float>().swap(state->depth_m);
+    }
+  } release{state.state.get(), static_cast<uint64_t>(W) * static_cast<uint64_t>(H) > options_.keep_buffers_pixels};
 
   if (want_frame) {
     if (Status s = decode_frame(req.rgb(), W, H, &state->frame); !s.ok()) return s;
   }
+  pj::DepthView depth_view;
+  if (req.has_depth()) {
+    if (Status s = decode_depth(req.depth(), W, H, &state->depth_m); !s.ok()) return s;
+    depth_view = pj::DepthView{state->depth_m.data(), W, H, depth_tolerance_m};
+  }
+  const pj::DepthView* depth = req.has_depth() ? &depth_view : nullptr;
   if (Status s = state->apply_poses(req.object_poses()); !s.ok()) return s;
   if (req.recapture_fixed()) state->fixed.clear();
 
@@ -823,18 +885,6 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
                   "camera: the drawn anchors cover " + std::to_string(traced_pixels) + " pixels to trace, over the limit of " +
                       std::to_string(options_.max_traced_pixels) + " per RenderMasks call (fewer or smaller anchors, or a smaller image)");
   }
-  // Buffers sized for an unusually large frame are freed when the call ends, however it ends.
-  struct ReleaseLargeBuffers {
-    SceneState* state;
-    bool large;
-    ~ReleaseLargeBuffers() {
-      if (!large) return;
-      state->renderer.release();
-      state->mask = pj::AnchorMask{};
-      state->frame.release();
-      std::vector<uint32_t>().swap(state->runs);
-    }
-  } release{state.state.get(), static_cast<uint64_t>(W) * static_cast<uint64_t>(H) > options_.keep_buffers_pixels};
   const Status kCancelled(StatusCode::CANCELLED, "the client cancelled or its deadline passed");
 
   const std::string size_key = "@" + std::to_string(W) + "x" + std::to_string(H);
@@ -849,7 +899,7 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
       const std::string key = a->anchor_id + size_key;
       mask = state->fixed.find(key);
       if (mask == nullptr) {
-        if (!state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask, cancelled)) {
+        if (!state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask, depth, cancelled)) {
           return kCancelled;
         }
         state->fixed.store(key, state->mask);
@@ -857,7 +907,7 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
       }
     } else {
       const pj::MaskMode mode = req.mode() == v1::DISK ? pj::MaskMode::kDisk : pj::MaskMode::kDecal;
-      if (!state->renderer.render(state->rays, camera, anchor, mode, &state->mask, cancelled)) return kCancelled;
+      if (!state->renderer.render(state->rays, camera, anchor, mode, &state->mask, depth, cancelled)) return kCancelled;
     }
 
     v1::AnchorMask* m = out->add_masks();
@@ -873,17 +923,30 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
     m->set_occluded(mask->occluded);
     m->set_visible_fraction(mask->visible_fraction);
     m->set_pixel_count(static_cast<uint32_t>(mask->pixel_count));
-    if (mask->pixel_count > 0) {
+    m->mutable_hidden_bbox()->set_x(static_cast<uint32_t>(mask->hidden_bbox.x));
+    m->mutable_hidden_bbox()->set_y(static_cast<uint32_t>(mask->hidden_bbox.y));
+    m->mutable_hidden_bbox()->set_width(static_cast<uint32_t>(mask->hidden_bbox.width));
+    m->mutable_hidden_bbox()->set_height(static_cast<uint32_t>(mask->hidden_bbox.height));
+    m->set_hidden_pixel_count(static_cast<uint32_t>(mask->hidden_pixel_count));
+    // The visible and the hidden pixels, each over its own tight box.
+    for (const auto& [label, count, box, runs, png] :
+         {std::tuple{pj::kMaskVisible, mask->pixel_count, mask->bbox, m->mutable_rle_runs(), m->mutable_png()},
+          std::tuple{pj::kMaskHidden, mask->hidden_pixel_count, mask->hidden_bbox, m->mutable_hidden_rle_runs(),
+                     m->mutable_hidden_png()}}) {
+      if (count == 0) continue;
       if (req.mask_encoding() == v1::PNG) {
-        const cv::Rect local(mask->bbox.x - mask->roi.x, mask->bbox.y - mask->roi.y, mask->bbox.width, mask->bbox.height);
-        m->set_png(pj::encode_png_gray(mask->roi_mask(local)));
+        const cv::Rect local(box.x - mask->roi.x, box.y - mask->roi.y, box.width, box.height);
+        cv::Mat1b part;
+        cv::compare(mask->roi_mask(local), label, part, cv::CMP_EQ);  // 255 where labelled
+        *png = pj::encode_png_gray(part);
       } else {
-        pj::rle_encode(*mask, &state->runs);
-        m->mutable_rle_runs()->Add(state->runs.begin(), state->runs.end());
+        pj::rle_encode(*mask, &state->runs, label);
+        runs->Add(state->runs.begin(), state->runs.end());
       }
     }
     if (want_frame) {
-      pj::composite(*mask, a->kind == v1::GRASP ? style.grasp_rgb : style.place_rgb, alpha, &state->frame);
+      pj::composite(*mask, a->kind == v1::GRASP ? style.grasp_rgb : style.place_rgb, alpha, style.hidden,
+                    &state->frame);
     }
   }
   out->set_stage(state->stage);
