@@ -10,7 +10,7 @@ The episode ends when events.done (placed, dropped or the 30 s time limit) or af
 Every RGB frame is decoded (RAW_RGB8, width * height * 3 bytes) and its mean colour reported, so a
 broken image is caught.
 
-Action convention (sim.proto): 7 floats [dx dy dz droll dpitch dyaw gripper]; translation deltas in
+Action convention (common.proto): 7 floats [dx dy dz droll dpitch dyaw gripper]; translation deltas in
 metres in the world frame (the server clamps each to 0.05 m), rotation deltas in radians, gripper 0
 closed / 1 open; one Step is 0.1 s of simulated time (10 Hz control).
 
@@ -237,12 +237,12 @@ def import_modules(stubs_dir):
     return grpc, common_pb2, sim_pb2, sim_pb2_grpc
 
 
-def probe_bad_actions(grpc, sim_pb2, stub, step_index_before):
+def probe_bad_actions(grpc, common_pb2, sim_pb2, stub, step_index_before):
     """Sends malformed actions; each must fail with INVALID_ARGUMENT and leave the episode as it was."""
     results = []
     for label, values in (("six_values", [0.0] * 6), ("nan_dz", [0.0, 0.0, float("nan"), 0.0, 0.0, 0.0, 1.0])):
         try:
-            stub.Step(sim_pb2.StepRequest(action=sim_pb2.Action(values=values)), timeout=DEADLINE_S)
+            stub.Step(sim_pb2.StepRequest(action=common_pb2.Action(values=values)), timeout=DEADLINE_S)
             results.append({"action": label, "code": "OK", "details": ""})
         except grpc.RpcError as e:
             if e.code() != grpc.StatusCode.INVALID_ARGUMENT:
@@ -299,7 +299,7 @@ def run(args, grpc, common_pb2, sim_pb2, sim_pb2_grpc):
             break
         action = policy(obs, p_world_goal, z_start_m)
         t0 = time.monotonic()
-        obs = stub.Step(sim_pb2.StepRequest(action=sim_pb2.Action(values=action)), timeout=DEADLINE_S)
+        obs = stub.Step(sim_pb2.StepRequest(action=common_pb2.Action(values=action)), timeout=DEADLINE_S)
         step_s += time.monotonic() - t0
 
         p_world_tcp = xyz(obs.robot.T_world_tcp.translation)
@@ -317,7 +317,7 @@ def run(args, grpc, common_pb2, sim_pb2, sim_pb2_grpc):
         if obs.step_index % 50 == 0:
             save_frame(obs)
         if args.probe_bad_actions and bad_actions is None:
-            bad_actions = probe_bad_actions(grpc, sim_pb2, stub, obs.step_index)
+            bad_actions = probe_bad_actions(grpc, common_pb2, sim_pb2, stub, obs.step_index)
 
     save_frame(obs)  # the last frame (once)
     last = summarize(obs, common_pb2)

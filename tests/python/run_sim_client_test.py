@@ -156,10 +156,10 @@ def check_before_reset(server):
     """Raw gRPC on a fresh server: Step and GetObservation before any Reset fail with FAILED_PRECONDITION."""
     import grpc
     sys.path.insert(0, os.environ["SPACEVLA_PY_STUBS"])
-    from spacevla.v1 import sim_pb2, sim_pb2_grpc
+    from spacevla.v1 import common_pb2, sim_pb2, sim_pb2_grpc
     with grpc.insecure_channel(server.address) as channel:
         stub = sim_pb2_grpc.SimServiceStub(channel)
-        for name, request in (("Step", sim_pb2.StepRequest(action=sim_pb2.Action(values=[0, 0, 0, 0, 0, 0, 1]))),
+        for name, request in (("Step", sim_pb2.StepRequest(action=common_pb2.Action(values=[0, 0, 0, 0, 0, 0, 1]))),
                               ("GetObservation", sim_pb2.GetObservationRequest())):
             try:
                 getattr(stub, name)(request, timeout=10)
