@@ -34,6 +34,7 @@ add_subdirectory(protos)
 add_subdirectory(projection)
 add_subdirectory(anchor_server)
 add_subdirectory(sim_backend)
+add_subdirectory(policy)
 add_subdirectory(experiments)
 
 if(SPACEVLA_BUILD_TESTS)
