@@ -62,7 +62,7 @@ JsonNumpyArray json_numpy_decode(const nlohmann::json& value) {
   JsonNumpyArray out;
   std::size_t count = 1;
   for (const auto& d : *shape) {
-    if (!d.is_number_unsigned()) throw std::invalid_argument("\"shape\": " + shape->dump() + " is not a list of sizes");
+    if (!d.is_number_integer() || d.get<long long>() < 0) throw std::invalid_argument("\"shape\": " + shape->dump() + " is not a list of sizes");
     out.shape.push_back(d.get<std::size_t>());
     count *= out.shape.back();
   }

@@ -17,7 +17,7 @@ std::string PolicyServiceImpl::check_unnorm_key(PolicyInput* input) const {
     try {
       input->unnorm_key = options_.stats->resolve(input->unnorm_key);
     } catch (const UnknownUnnormKeyError& e) {
-      return std::string("unnorm_key: ") + e.what();
+      return e.what();  // starts with the field: "unnorm_key ..."
     }
     return {};
   }
@@ -30,7 +30,7 @@ std::string PolicyServiceImpl::check_unnorm_key(PolicyInput* input) const {
   std::string known;
   for (const std::string& k : policy_keys_) known += (known.empty() ? "'" : ", '") + k + "'";
   const std::string shown = input->unnorm_key.size() > 64 ? input->unnorm_key.substr(0, 64) + "..." : input->unnorm_key;
-  return "unnorm_key: '" + shown + "' is not one of policy " + policy_.name() + "'s keys (" + known + ")";
+  return "unnorm_key '" + shown + "' is not one of policy " + policy_.name() + "'s keys (" + known + ")";
 }
 
 Status PolicyServiceImpl::Predict(grpc::ServerContext* context, const v1::PredictRequest* request,

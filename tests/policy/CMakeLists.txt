@@ -2,3 +2,13 @@
 add_executable(policy_core_tests action_test.cpp action_tokenizer_test.cpp)
 target_link_libraries(policy_core_tests PRIVATE spacevla_policy_core GTest::gtest_main)
 gtest_discover_tests(policy_core_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS unit)
+
+# Integration: the REST backend against a Python stand-in for OpenVLA's deploy.py (standard library
+# only; Debian's /usr/bin/python3).
+find_program(POLICY_TEST_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+add_executable(policy_rest_tests openvla_rest_test.cpp)
+target_link_libraries(policy_rest_tests PRIVATE spacevla_policy nlohmann_json::nlohmann_json GTest::gtest_main)
+target_compile_definitions(policy_rest_tests PRIVATE
+  SYSTEM_PYTHON3="${POLICY_TEST_PYTHON3}"
+  FAKE_OPENVLA_SERVER="${CMAKE_CURRENT_SOURCE_DIR}/fake_openvla_server.py")
+gtest_discover_tests(policy_rest_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS integration)
