@@ -12,3 +12,15 @@ target_compile_definitions(policy_rest_tests PRIVATE
   SYSTEM_PYTHON3="${POLICY_TEST_PYTHON3}"
   FAKE_OPENVLA_SERVER="${CMAKE_CURRENT_SOURCE_DIR}/fake_openvla_server.py")
 gtest_discover_tests(policy_rest_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS integration)
+
+# Integration: PolicyService on loopback (grpc.health.v1 stubs from tests/anchor_server).
+add_executable(policy_service_tests policy_service_test.cpp)
+target_link_libraries(policy_service_tests PRIVATE spacevla_policy spacevla_projection spacevla_test_health_proto GTest::gtest_main)
+gtest_discover_tests(policy_service_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS integration)
+
+# CI check: nothing policy/ builds links MuJoCo (no libmujoco among the shared libraries, no mj_ symbol).
+add_test(NAME policy.links_no_mujoco
+  COMMAND ${CMAKE_COMMAND}
+    "-DBINARIES=$<TARGET_FILE:policy_server>;$<TARGET_FILE:policy_core_tests>;$<TARGET_FILE:policy_rest_tests>;$<TARGET_FILE:policy_service_tests>"
+    -P "${CMAKE_CURRENT_SOURCE_DIR}/check_no_mujoco.cmake")
+set_tests_properties(policy.links_no_mujoco PROPERTIES LABELS unit TIMEOUT 60)
