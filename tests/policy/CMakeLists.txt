@@ -21,6 +21,17 @@ gtest_discover_tests(policy_service_tests TEST_PREFIX "policy." DISCOVERY_TIMEOU
 # CI check: nothing policy/ builds links MuJoCo (no libmujoco among the shared libraries, no mj_ symbol).
 add_test(NAME policy.links_no_mujoco
   COMMAND ${CMAKE_COMMAND}
-    "-DBINARIES=$<TARGET_FILE:policy_server>;$<TARGET_FILE:policy_core_tests>;$<TARGET_FILE:policy_rest_tests>;$<TARGET_FILE:policy_service_tests>"
+    "-DBINARIES=$<TARGET_FILE:policy_server>;$<TARGET_FILE:policy_core_tests>;$<TARGET_FILE:policy_rest_tests>;$<TARGET_FILE:policy_service_tests>;$<TARGET_FILE:policy_python_example_tests>"
     -P "${CMAKE_CURRENT_SOURCE_DIR}/check_no_mujoco.cmake")
 set_tests_properties(policy.links_no_mujoco PROPERTIES LABELS unit TIMEOUT 60)
+
+# Integration: the example Python policy server (examples/python/policy_server.py), live.
+add_executable(policy_python_example_tests python_policy_example_test.cpp)
+target_link_libraries(policy_python_example_tests PRIVATE spacevla_policy spacevla_test_health_proto GTest::gtest_main)
+target_compile_definitions(policy_python_example_tests PRIVATE
+  SYSTEM_PYTHON3="${POLICY_TEST_PYTHON3}"
+  PYTHON_POLICY_EXAMPLE="${PROJECT_SOURCE_DIR}/examples/python/policy_server.py"
+  PY_STUBS="${CMAKE_BINARY_DIR}/python"
+  POLICY_SERVER_BIN="$<TARGET_FILE:policy_server>")
+add_dependencies(policy_python_example_tests policy_server spacevla_python_stubs)
+gtest_discover_tests(policy_python_example_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS "integration;python")
