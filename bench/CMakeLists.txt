@@ -18,3 +18,6 @@ target_compile_definitions(bench_collect PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA
 add_executable(bench_loop_marks bench_loop_marks.cpp)
 target_link_libraries(bench_loop_marks PRIVATE spacevla_experiments nlohmann_json::nlohmann_json)
 target_compile_definitions(bench_loop_marks PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+
+add_executable(bench_policy bench_policy.cpp)
+target_link_libraries(bench_policy PRIVATE spacevla_policy spacevla_projection nlohmann_json::nlohmann_json)

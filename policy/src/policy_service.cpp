@@ -68,6 +68,8 @@ PolicyServer::PolicyServer(Policy& policy, PolicyServiceOptions options, const P
   builder.RegisterService(service_.get());
   builder.SetMaxReceiveMessageSize(config.max_message_bytes);
   builder.SetMaxSendMessageSize(config.max_message_bytes);
+  // Requests carry whole frames: 1 MiB HTTP/2 frames, as the anchor server uses.
+  builder.AddChannelArgument("grpc.http2.max_frame_size", 1 << 20);
   server_ = builder.BuildAndStart();
   if (!server_ || port_ == 0) throw std::runtime_error("cannot listen on '" + config.listen_address + "'");
   server_->GetHealthCheckService()->SetServingStatus("spacevla.v1.PolicyService", true);

@@ -18,6 +18,7 @@ RemotePolicy::RemotePolicy(const RemotePolicyOptions& options) : options_(option
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options_.max_message_bytes);
   args.SetMaxSendMessageSize(options_.max_message_bytes);
+  args.SetInt("grpc.http2.max_frame_size", 1 << 20);  // whole frames travel: fewer, larger HTTP/2 frames
   channel_ = grpc::CreateCustomChannel(options_.target, grpc::InsecureChannelCredentials(), args);
   stub_ = v1::PolicyService::NewStub(channel_);
 }
