@@ -14,6 +14,7 @@ PACKAGES=(
   python3 python3-grpcio python3-protobuf   # the example remote client
   libcli11-dev nlohmann-json3-dev           # command lines, JSON (benchmarks, asset manifest)
   openssl                                   # the TLS test makes a self-signed certificate
+  libcurl4-openssl-dev libssl-dev           # policy: the openvla-rest HTTP client, base64 (libcrypto)
 )
 
 missing=()
