@@ -25,3 +25,6 @@ target_link_libraries(bench_xr PRIVATE spacevla_xr_client spacevla_sim_headset_t
 target_compile_definitions(bench_xr PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}"
   SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
 add_dependencies(bench_xr sim_headset)
+
+add_executable(bench_policy bench_policy.cpp)
+target_link_libraries(bench_policy PRIVATE spacevla_policy spacevla_projection nlohmann_json::nlohmann_json)
