@@ -13,5 +13,5 @@ target_link_libraries(xr_client_tests PRIVATE
 target_compile_definitions(xr_client_tests PRIVATE ${xr_test_defs})
 # The tests load the runtime through its manifest and spawn the binaries.
 add_dependencies(xr_client_tests sim_headset anchor_server spacevla_xr)
-gtest_discover_tests(xr_client_tests TEST_PREFIX "xr_client." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120)
+gtest_discover_tests(xr_client_tests TEST_PREFIX "xr_client." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 120 LABELS integration)
 target_compile_options(xr_client_tests PRIVATE -Wno-missing-field-initializers)
