@@ -16,7 +16,7 @@
 
 #include "anchored_episode.hpp"
 #include "bench_scene.hpp"
-#include "spacevla/anchor_server/service.hpp"
+#include "bench_server.hpp"
 
 using namespace spacevla;
 using namespace spacevla::bench;
@@ -25,16 +25,9 @@ namespace ex = spacevla::experiments;
 
 int main(int argc, char** argv) {
   const int width = argc > 2 ? std::atoi(argv[1]) : 320, height = argc > 2 ? std::atoi(argv[2]) : 240;
-  const auto db = std::filesystem::temp_directory_path() / "spacevla_bench_loop_marks.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(db.string() + suffix);
-  anchor_server::EngineOptions options;
-  options.db_path = db.string();
-  options.assets_dir = SPACEVLA_ASSETS_DIR;
-  anchor_server::AnchorEngine engine(options);
-  anchor_server::ServerConfig config;
-  config.listen_address = "127.0.0.1:0";
-  anchor_server::AnchorServer server(engine, config);
-  ex::AnchorClient client("127.0.0.1:" + std::to_string(server.port()));
+  LoopbackAnchorServer loopback("spacevla_bench_loop_marks.db");
+  anchor_server::AnchorEngine& engine = loopback.engine();
+  experiments::AnchorClient& client = loopback.client();
   using Stub = v1::AnchorService::Stub;
 
   sb::SimOptions sim_options;
@@ -121,6 +114,5 @@ int main(int argc, char** argv) {
                    {"replay_vs_in_process", replay_med / direct_med}}
                    .dump(2)
             << std::endl;
-  server.Shutdown();
   return 0;
 }

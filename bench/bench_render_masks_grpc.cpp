@@ -6,7 +6,7 @@
 
 #include "anchor_client.hpp"
 #include "bench_scene.hpp"
-#include "spacevla/anchor_server/service.hpp"
+#include "bench_server.hpp"
 #include "spacevla/wire/convert.hpp"
 
 using namespace spacevla;
@@ -14,16 +14,8 @@ using namespace spacevla::bench;
 
 int main(int argc, char** argv) {
   const int iterations = argc > 1 ? std::max(10, std::atoi(argv[1])) : 2000;
-  const auto db = std::filesystem::temp_directory_path() / "spacevla_bench_render_masks.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(db.string() + suffix);
-  anchor_server::EngineOptions options;
-  options.db_path = db.string();
-  options.assets_dir = SPACEVLA_ASSETS_DIR;
-  anchor_server::AnchorEngine engine(options);
-  anchor_server::ServerConfig config;
-  config.listen_address = "127.0.0.1:0";
-  anchor_server::AnchorServer server(engine, config);
-  experiments::AnchorClient client("127.0.0.1:" + std::to_string(server.port()));
+  LoopbackAnchorServer loopback("spacevla_bench_render_masks.db");
+  experiments::AnchorClient& client = loopback.client();
   using Stub = v1::AnchorService::Stub;
 
   const pj::AssetCatalog catalog(SPACEVLA_ASSETS_DIR);
@@ -93,6 +85,5 @@ int main(int argc, char** argv) {
                               {"target_median_us", 400}}
                    .dump(2)
             << std::endl;
-  server.Shutdown();
   return 0;
 }

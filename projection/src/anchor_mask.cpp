@@ -283,12 +283,19 @@ bool MaskRenderer::decal(const RayScene& scene, const Camera& camera, const Vect
     if (cancelled && cancelled()) return false;
     // Columns [begin, end) worth testing in each of the tile's rows (empty past the ROI).
     int row_begin[kTile], row_end[kTile];
+    int band_begin = u_end, band_end = roi.x;  // the union of the rows' intervals
     for (int r = 0; r < kTile; ++r) {
       const bool inside = ty + r < v_end;
       row_begin[r] = inside ? row_u_begin_[static_cast<size_t>(ty + r - roi.y)] : 0;
       row_end[r] = inside ? row_u_end_[static_cast<size_t>(ty + r - roi.y)] : 0;
+      if (row_begin[r] < row_end[r]) {
+        band_begin = std::min(band_begin, row_begin[r]);
+        band_end = std::max(band_end, row_end[r]);
+      }
     }
-    for (int tx = roi.x; tx < u_end; tx += kTile) {
+    // Only the tiles that overlap the band are set up at all: the ROI's corners lie outside the
+    // sphere's silhouette, and computing their lanes was a fifth of the call.
+    for (int tx = band_begin; tx < band_end; tx += kTile) {
       if (directions_ != nullptr) {
         for (int l = 0; l < 16; ++l) {
           const int u = std::min(tx + (l & 3), u_end - 1), v = std::min(ty + (l >> 2), v_end - 1);

@@ -65,22 +65,31 @@ TEST_F(LimitsTest, APngIsSizedFromItsHeaderBeforeItIsDecoded) {
   EXPECT_STATUS(h().RenderMasks(req, &out), StatusCode::INVALID_ARGUMENT, "rgb.data: data is not a PNG image");
 }
 
-TEST(LimitsEngineTest, TracedPixelsPerCallAreBounded) {
-  EngineOptions eo;
+// An in-process engine over the standard scene with one place anchor large enough (0.5 m) to fill
+// any frame of mask_camera_eye().
+std::unique_ptr<AnchorEngine> engine_with_a_frame_filling_anchor(const EngineOptions& base = {}) {
+  EngineOptions eo = base;
   eo.db_path = ":memory:";
   eo.assets_dir = SPACEVLA_ASSETS_DIR;
-  eo.max_traced_pixels = 5000;
-  AnchorEngine engine(eo);
+  auto engine = std::make_unique<AnchorEngine>(eo);
   v1::Scene scene;
-  ASSERT_TRUE(engine.CreateScene(standard_scene_request("s"), &scene).ok());
+  EXPECT_TRUE(engine->CreateScene(standard_scene_request("s"), &scene).ok());
   v1::CreateAnchorRequest create;
   create.set_scene_id("s");
   create.set_kind(v1::PLACE);
-  create.set_radius_m(0.5);  // fills the frame
+  create.set_radius_m(0.5);
   create.mutable_explicit_pose()->set_parent_object_id("table");
   *create.mutable_explicit_pose()->mutable_t_parent_anchor() = pose_at(0.1, 0, 0);
   v1::Anchor a;
-  ASSERT_TRUE(engine.CreateAnchor(create, &a).ok());
+  EXPECT_TRUE(engine->CreateAnchor(create, &a).ok());
+  return engine;
+}
+
+TEST(LimitsEngineTest, TracedPixelsPerCallAreBounded) {
+  EngineOptions eo;
+  eo.max_traced_pixels = 5000;
+  const std::unique_ptr<AnchorEngine> owner = engine_with_a_frame_filling_anchor(eo);
+  AnchorEngine& engine = *owner;
   v1::RenderMasksRequest req;
   req.set_scene_id("s");
   *req.mutable_camera() = camera_proto(make_camera(mask_camera_eye(), kMugPosition, 224, 224));
@@ -90,20 +99,8 @@ TEST(LimitsEngineTest, TracedPixelsPerCallAreBounded) {
 }
 
 TEST(LimitsEngineTest, ACancelledRenderStopsInsideTheTrace) {
-  EngineOptions eo;
-  eo.db_path = ":memory:";
-  eo.assets_dir = SPACEVLA_ASSETS_DIR;
-  AnchorEngine engine(eo);
-  v1::Scene scene;
-  ASSERT_TRUE(engine.CreateScene(standard_scene_request("s"), &scene).ok());
-  v1::CreateAnchorRequest create;
-  create.set_scene_id("s");
-  create.set_kind(v1::PLACE);
-  create.set_radius_m(0.5);
-  create.mutable_explicit_pose()->set_parent_object_id("table");
-  *create.mutable_explicit_pose()->mutable_t_parent_anchor() = pose_at(0.1, 0, 0);
-  v1::Anchor a;
-  ASSERT_TRUE(engine.CreateAnchor(create, &a).ok());
+  const std::unique_ptr<AnchorEngine> owner = engine_with_a_frame_filling_anchor();
+  AnchorEngine& engine = *owner;
   v1::RenderMasksRequest req;
   req.set_scene_id("s");
   *req.mutable_camera() = camera_proto(make_camera(mask_camera_eye(), kMugPosition, 2048, 2048));

@@ -42,33 +42,9 @@ Eigen::Isometry3d compose_action(const Eigen::Isometry3d& T_world_tcp, const Act
 }
 
 void CartesianController::validate(const double* action, std::size_t n) {
-  if (action == nullptr && n > 0) throw std::invalid_argument("action is a null pointer");
-  if (n != kActionSize) {
-    const std::string layout = " components, expected 7 [dx dy dz droll dpitch dyaw gripper]";
-    if (n < kActionSize)
-      throw std::invalid_argument("action[" + std::to_string(n) + "] is missing: action has " +
-                                  std::to_string(n) + layout);
-    throw std::invalid_argument("action[" + std::to_string(kActionSize) + "] = " +
-                                format_value(action[kActionSize]) + " is extra: action has " +
-                                std::to_string(n) + layout);
-  }
-  for (std::size_t i = 0; i < n; ++i)
-    if (!std::isfinite(action[i]))
-      throw std::invalid_argument("action[" + std::to_string(i) + "] = " + format_value(action[i]) +
-                                  " is not finite");
-  // The accepted envelope: what a physical 10 Hz command could mean. Beyond it an action is a bug in
-  // its sender (a unit mix-up, an unnormalised network output), reported rather than clamped away.
-  static const char* const kNames[kActionSize] = {"dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"};
-  for (std::size_t i = 0; i < kActionSize; ++i) {
-    const double lo = i < 3 ? -kMaxAcceptedTranslation_m : i < 6 ? -kMaxAcceptedRotation_rad : 0.0;
-    const double hi = i < 3 ? kMaxAcceptedTranslation_m : i < 6 ? kMaxAcceptedRotation_rad : 1.0;
-    if (action[i] < lo || action[i] > hi) {
-      char buf[160];
-      std::snprintf(buf, sizeof(buf), "action[%zu] (%s) = %g is outside [%g, %g]%s", i, kNames[i], action[i], lo, hi,
-                    i < 3 ? " m" : i < 6 ? " rad" : " (0 closed, 1 open)");
-      throw std::invalid_argument(buf);
-    }
-  }
+  // The envelope and its messages live with the action itself (policy/action.hpp): whoever checks an
+  // action, the simulator or a policy server, says the same thing.
+  if (std::string err = policy::action_error(action, n); !err.empty()) throw std::invalid_argument(err);
 }
 
 CartesianController::CartesianController(Ur3Model& ur3, CartesianControllerConfig config)

@@ -10,10 +10,9 @@
 //
 // Accepted envelope: |dx|, |dy|, |dz| <= 0.5 m, |droll|, |dpitch|, |dyaw| <= pi rad, gripper in [0, 1].
 // Beyond it an action is a bug in its sender (a unit mix-up, an unnormalised network output) and is
-// reported, not clamped. These are the numbers sim_backend/control/cartesian_controller.hpp documents
-// and enforces today (kMaxAcceptedTranslation_m, kMaxAcceptedRotation_rad); the controller should adopt
-// these constants and action_error() so that the envelope lives in exactly one place. The controller's
-// per-step clamps (0.05 m, 0.25 rad by default) are its own business, inside this envelope.
+// reported, not clamped: the simulator's controller (sim_backend/control) validates with action_error()
+// too, so the envelope lives here only. The controller's per-step clamps (0.05 m, 0.25 rad by default)
+// are its own business, inside this envelope.
 #pragma once
 
 #include <array>

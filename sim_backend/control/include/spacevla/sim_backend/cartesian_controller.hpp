@@ -60,18 +60,17 @@
 #include <Eigen/Geometry>
 #include <mujoco/mujoco.h>
 
+#include "spacevla/policy/action.hpp"
+
 #include <array>
 #include <cstddef>
 #include <vector>
 
 namespace spacevla::sim_backend {
 
-inline constexpr std::size_t kActionSize = 7;  // [dx dy dz droll dpitch dyaw gripper]
-using Action = std::array<double, kActionSize>;
-
-// The accepted envelope of one action (see above); actions beyond it are rejected, not clamped.
-inline constexpr double kMaxAcceptedTranslation_m = 0.5;
-inline constexpr double kMaxAcceptedRotation_rad = 3.14159265358979323846;
+// The action and its accepted envelope are shared with the policy side (MuJoCo-free).
+inline constexpr std::size_t kActionSize = policy::kActionSize;  // [dx dy dz droll dpitch dyaw gripper]
+using Action = policy::Action;
 
 // An action's pose delta applied to a tool pose, as the controller composes its target (above):
 // translation added in the world frame, Rz(dyaw) Ry(dpitch) Rx(droll) left-multiplied (about the tcp,
