@@ -252,7 +252,9 @@ TEST(PolicyService, CallerDeadlineReachesThePolicy) {
   Served s(policy, std::move(options));
   v1::PredictResponse resp;
   ASSERT_TRUE(s.predict(good_request(), &resp, std::chrono::seconds(5)).ok());
-  EXPECT_LE(policy.remaining, std::chrono::seconds(5)) << "the caller's 5 s, not the 10 min default";
+  // gRPC hands the server the caller's deadline through a monotonic-to-wall-clock conversion that can
+  // be milliseconds off (5.0099 s was seen): assert "about the caller's 5 s", not the 10 min default.
+  EXPECT_LT(policy.remaining, std::chrono::seconds(6)) << "the caller's 5 s, not the 10 min default";
   EXPECT_GT(policy.remaining, sp::Clock::duration::zero());
   grpc::ClientContext ctx;  // no deadline: the server's default bounds the policy
   ASSERT_TRUE(s.stub->Predict(&ctx, good_request(), &resp).ok());
