@@ -197,6 +197,32 @@ v1::CreateAnchorRequest table_anchor(const std::string& scene_id, double x, doub
   return req;
 }
 
+// Step k of a create / update / delete mix over the anchors in `ids` (a table anchor at x): creates
+// while fewer than `keep` exist and on every third step, otherwise updates a radius or deletes the
+// newest. Each successful step is one change in the scene's history.
+Status mixed_change(v1::AnchorService::Stub& stub, const std::string& scene_id, int k, double x, size_t keep,
+                    std::vector<std::string>* ids) {
+  Ctx ctx;
+  v1::Anchor a;
+  if (ids->size() < keep || k % 3 == 0) {
+    const Status s = stub.CreateAnchor(&ctx, table_anchor(scene_id, x), &a);
+    if (s.ok()) ids->push_back(a.anchor_id());
+    return s;
+  }
+  if (k % 3 == 1) {
+    v1::UpdateAnchorRequest up;
+    up.set_anchor_id((*ids)[static_cast<size_t>(k) % ids->size()]);
+    up.set_radius_m(0.01 + 1e-5 * k);
+    return stub.UpdateAnchor(&ctx, up, &a);
+  }
+  v1::DeleteAnchorRequest del;
+  del.set_anchor_id(ids->back());
+  v1::DeleteAnchorResponse out;
+  const Status s = stub.DeleteAnchor(&ctx, del, &out);
+  if (s.ok()) ids->pop_back();
+  return s;
+}
+
 TEST_F(ServerTest, WatchAnchorsSnapshotThenEveryChangeInOrder) {
   ASSERT_TRUE(h().create_standard_scene("s"));
   ASSERT_TRUE(h().create_standard_scene("other"));
@@ -378,24 +404,7 @@ TEST(WatchHistoryTest, ASlowReaderThatFallsBehindEndsWithTheServersAnchors) {
   ASSERT_TRUE(w.read(&e));
   replica.apply(e);  // SYNCED of the empty scene
   std::vector<std::string> ids;
-  for (int i = 0; i < 1500; ++i) {
-    v1::Anchor b;
-    if (ids.size() < 40 || i % 3 == 0) {
-      ASSERT_TRUE(h.CreateAnchor(table_anchor("s", 1e-4 * i), &b).ok());
-      ids.push_back(b.anchor_id());
-    } else if (i % 3 == 1) {
-      v1::UpdateAnchorRequest up;
-      up.set_anchor_id(ids[static_cast<size_t>(i) % ids.size()]);
-      up.set_radius_m(0.01 + 1e-5 * i);
-      ASSERT_TRUE(h.UpdateAnchor(up, &b).ok());
-    } else {
-      v1::DeleteAnchorRequest del;
-      del.set_anchor_id(ids.back());
-      ids.pop_back();
-      v1::DeleteAnchorResponse out;
-      ASSERT_TRUE(h.DeleteAnchor(del, &out).ok());
-    }
-  }
+  for (int i = 0; i < 1500; ++i) ASSERT_TRUE(mixed_change(h.stub(), "s", i, 1e-4 * i, 40, &ids).ok()) << i;
   const uint64_t last = 1500;
   while (replica.sequence < last && w.read(&e)) replica.apply(e);
   EXPECT_EQ(replica.error, "");
@@ -440,23 +449,7 @@ TEST_F(ServerTest, ManyWatchersUnderLoadLoseNothing) {
         auto stub = v1::AnchorService::NewStub(h().channel());
         std::vector<std::string> mine;
         for (int k = 0; k < kOpsPerWriter; ++k) {
-          Ctx ctx;
-          v1::Anchor a;
-          if (mine.size() < 5 || k % 3 == 0) {
-            if (stub->CreateAnchor(&ctx, table_anchor(scene, 0.001 * k + 0.1 * wi), &a).ok()) mine.push_back(a.anchor_id());
-          } else if (k % 3 == 1) {
-            v1::UpdateAnchorRequest up;
-            up.set_anchor_id(mine[static_cast<size_t>(k) % mine.size()]);
-            up.set_radius_m(0.01 + 1e-4 * k);
-            if (!stub->UpdateAnchor(&ctx, up, &a).ok()) continue;
-          } else {
-            v1::DeleteAnchorRequest del;
-            del.set_anchor_id(mine.back());
-            v1::DeleteAnchorResponse out;
-            if (!stub->DeleteAnchor(&ctx, del, &out).ok()) continue;
-            mine.pop_back();
-          }
-          ++changes;
+          if (mixed_change(*stub, scene, k, 0.001 * k + 0.1 * wi, 5, &mine).ok()) ++changes;
         }
       });
     }
