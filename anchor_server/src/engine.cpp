@@ -117,7 +117,10 @@ struct AnchorEngine::SceneState {
     for (int k = 0; k < overrides.size(); ++k) {
       const std::string field = "object_poses[" + std::to_string(k) + "]";
       const int i = index(overrides[k].object_id());
-      if (i < 0) return not_found(field + ".object_id: no object " + wire::quoted(overrides[k].object_id()) + " in scene " + wire::quoted(scene_id));
+      if (i < 0) {
+        return not_found(field + ".object_id: no object " + wire::quoted(overrides[k].object_id()) + " in scene " +
+                         wire::quoted(scene_id));
+      }
       if (std::string err = wire::from_proto(overrides[k].t_world_object(), field + ".T_world_object", &poses[i]);
           !err.empty()) {
         return invalid(err);
@@ -184,7 +187,8 @@ AnchorEngine::AnchorEngine(EngineOptions options)
         mesh = o.asset.empty() ? meshes_.from_bytes(store_.get_mesh(o.mesh_key), o.mesh_format, o.scale)
                                : meshes_.from_file(options_.assets_dir + "/meshes/" + o.asset + ".obj", o.scale);
       } catch (const std::exception& e) {
-        throw StoreError("restoring scene " + wire::quoted(stored.scene_id) + " object " + wire::quoted(o.object_id) + ": " + e.what());
+        throw StoreError("restoring scene " + wire::quoted(stored.scene_id) + " object " + wire::quoted(o.object_id) +
+                         ": " + e.what());
       }
       state->rays.add_object(o.object_id, mesh, o.T_world_object.T);
       state->objects.push_back(o);
@@ -215,7 +219,8 @@ AnchorEngine::LockedScene AnchorEngine::lock_scene(const std::string& scene_id) 
   return LockedScene{std::move(state), std::move(lock)};
 }
 
-AnchorEngine::LockedScene AnchorEngine::lock_scene_of_anchor(const std::string& anchor_id, std::string* scene_id) const {
+AnchorEngine::LockedScene AnchorEngine::lock_scene_of_anchor(const std::string& anchor_id,
+                                                             std::string* scene_id) const {
   {
     std::lock_guard<std::mutex> lock(anchor_index_mutex_);
     auto it = scene_by_anchor_.find(anchor_id);
@@ -249,7 +254,9 @@ Status AnchorEngine::load_object(const v1::SceneObject& object, const std::strin
       case v1::SceneObject::kAsset: {
         if (std::string err = check_id(object.asset(), field + ".asset"); !err.empty()) return invalid(err);
         const std::string path = options_.assets_dir + "/meshes/" + object.asset() + ".obj";
-        if (!std::ifstream(path)) return not_found(field + ".asset: no asset " + wire::quoted(object.asset()) + " (looked for " + path + ")");
+        if (!std::ifstream(path)) {
+          return not_found(field + ".asset: no asset " + wire::quoted(object.asset()) + " (looked for " + path + ")");
+        }
         stored->asset = object.asset();
         *mesh = meshes_.from_file(path, scale);
         return Status::OK;
@@ -258,7 +265,8 @@ Status AnchorEngine::load_object(const v1::SceneObject& object, const std::strin
         const v1::MeshUpload& m = object.mesh();
         const std::string& format = m.format();
         if (std::find(std::begin(kMeshFormats), std::end(kMeshFormats), format) == std::end(kMeshFormats)) {
-          return invalid(field + ".mesh.format: " + wire::quoted(format) + " is not one of obj, stl, ply, gltf, glb, off");
+          return invalid(field + ".mesh.format: " + wire::quoted(format) +
+                         " is not one of obj, stl, ply, gltf, glb, off");
         }
         if (m.data().empty()) return invalid(field + ".mesh.data: is empty");
         if (m.data().size() > meshes_.limits().max_bytes) {
@@ -297,7 +305,9 @@ Status AnchorEngine::CreateScene(const v1::CreateSceneRequest& req, v1::Scene* o
     std::shared_ptr<const pj::TriMesh> mesh;
     std::string upload;
     if (Status s = load_object(req.objects(i), field, &o, &mesh, &upload); !s.ok()) return s;
-    if (state->index(o.object_id) >= 0) return invalid(field + ".object_id: " + wire::quoted(o.object_id) + " is used twice");
+    if (state->index(o.object_id) >= 0) {
+      return invalid(field + ".object_id: " + wire::quoted(o.object_id) + " is used twice");
+    }
     state->rays.add_object(o.object_id, mesh, o.T_world_object.T);
     if (!upload.empty()) uploads.emplace_back(o.mesh_key, std::move(upload));
     state->objects.push_back(o);
@@ -376,7 +386,8 @@ Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) 
   LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   if (state->objects.size() >= options_.max_objects_per_scene) {
-    return Status(StatusCode::RESOURCE_EXHAUSTED, "object: scene " + wire::quoted(req.scene_id()) + " already holds the maximum of " +
+    return Status(StatusCode::RESOURCE_EXHAUSTED, "object: scene " + wire::quoted(req.scene_id()) +
+                                                      " already holds the maximum of " +
                                                       std::to_string(options_.max_objects_per_scene) + " objects");
   }
   StoredObject o;
@@ -385,7 +396,8 @@ Status AnchorEngine::AddObject(const v1::AddObjectRequest& req, v1::Scene* out) 
   std::string upload;
   if (Status s = load_object(req.object(), "object", &o, &mesh, &upload); !s.ok()) return s;
   if (state->index(o.object_id) >= 0) {
-    return Status(StatusCode::ALREADY_EXISTS, "object.object_id: " + wire::quoted(o.object_id) + " is already in scene " + wire::quoted(req.scene_id()));
+    return Status(StatusCode::ALREADY_EXISTS, "object.object_id: " + wire::quoted(o.object_id) +
+                                                  " is already in scene " + wire::quoted(req.scene_id()));
   }
   try {
     if (!upload.empty()) store_.put_mesh(o.mesh_key, upload);
@@ -410,7 +422,8 @@ Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Sc
     if (i < 0) return not_found(field + ".object_id: no object " + wire::quoted(req.object_poses(k).object_id()));
     StoredObject o = state->objects[static_cast<size_t>(i)];
     pj::Isometry3d T_world_object;
-    if (std::string err = wire::from_proto(req.object_poses(k).t_world_object(), field + ".T_world_object", &T_world_object);
+    if (std::string err =
+            wire::from_proto(req.object_poses(k).t_world_object(), field + ".T_world_object", &T_world_object);
         !err.empty()) {
       return invalid(err);
     }
@@ -430,7 +443,9 @@ Status AnchorEngine::SetObjectPoses(const v1::SetObjectPosesRequest& req, v1::Sc
 Status AnchorEngine::SetStage(const v1::SetStageRequest& req, v1::Scene* out) {
   LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
-  if (!v1::TaskStage_IsValid(req.stage())) return invalid("stage: " + std::to_string(req.stage()) + " is not a TaskStage");
+  if (!v1::TaskStage_IsValid(req.stage())) {
+    return invalid("stage: " + std::to_string(req.stage()) + " is not a TaskStage");
+  }
   const v1::TaskStage stage = stage_or_default(req.stage());
   try {
     store_.set_stage(req.scene_id(), stage);
@@ -494,8 +509,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
     case v1::CreateAnchorRequest::kExplicitPose: {
       const v1::ExplicitPlacement& p = req.explicit_pose();
       if (!p.parent_object_id().empty() && state->index(p.parent_object_id()) < 0) {
-        return not_found("explicit_pose.parent_object_id: no object " + wire::quoted(p.parent_object_id()) + " in scene " +
-                         wire::quoted(req.scene_id()));
+        return not_found("explicit_pose.parent_object_id: no object " + wire::quoted(p.parent_object_id()) +
+                         " in scene " + wire::quoted(req.scene_id()));
       }
       if (!p.has_t_parent_anchor()) return invalid("explicit_pose.T_parent_anchor: missing");
       pj::Isometry3d T_parent_anchor;
@@ -509,7 +524,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
     }
     case v1::CreateAnchorRequest::kRay: {
       pj::Vector3d origin, dir;
-      if (std::string err = wire::from_proto(req.ray().origin_world(), "ray.origin_world", false, &origin); !err.empty()) {
+      if (std::string err = wire::from_proto(req.ray().origin_world(), "ray.origin_world", false, &origin);
+          !err.empty()) {
         return invalid(err);
       }
       if (std::string err = wire::direction_from_proto(req.ray().direction_world(), "ray.direction_world", &dir);
@@ -532,7 +548,9 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
         return invalid(msg.str());
       }
       const pj::Vector3d dir = camera.ray_world(pj::Vector2d(p.u(), p.v()));
-      if (Status s = place_by_ray(camera.T_world_cam.translation(), dir, p.attach_to_world(), "pixel"); !s.ok()) return s;
+      if (Status s = place_by_ray(camera.T_world_cam.translation(), dir, p.attach_to_world(), "pixel"); !s.ok()) {
+        return s;
+      }
       break;
     }
     default:
@@ -568,7 +586,8 @@ Status AnchorEngine::CreateAnchor(const v1::CreateAnchorRequest& req, v1::Anchor
     a.anchor_id = new_anchor_id();
   }
   if (state->anchors.size() >= options_.max_anchors_per_scene) {
-    return Status(StatusCode::RESOURCE_EXHAUSTED, "scene " + wire::quoted(req.scene_id()) + " already holds the maximum of " +
+    return Status(StatusCode::RESOURCE_EXHAUSTED, "scene " + wire::quoted(req.scene_id()) +
+                                                      " already holds the maximum of " +
                                                       std::to_string(options_.max_anchors_per_scene) + " anchors");
   }
   a.created_unix_ms = a.updated_unix_ms = now_unix_ms();
@@ -604,7 +623,9 @@ Status AnchorEngine::GetAnchor(const v1::GetAnchorRequest& req, v1::Anchor* out)
 Status AnchorEngine::ListAnchors(const v1::ListAnchorsRequest& req, v1::ListAnchorsResponse* out) {
   LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
-  if (!v1::AnchorKind_IsValid(req.kind())) return invalid("kind: " + std::to_string(req.kind()) + " is not an AnchorKind");
+  if (!v1::AnchorKind_IsValid(req.kind())) {
+    return invalid("kind: " + std::to_string(req.kind()) + " is not an AnchorKind");
+  }
   for (const StoredAnchor& a : state->anchors) {
     if (req.kind() != v1::ANCHOR_KIND_UNSPECIFIED && a.kind != req.kind()) continue;
     if (req.drawn_only() && !state->drawn(a)) continue;
@@ -636,7 +657,8 @@ Status AnchorEngine::UpdateAnchor(const v1::UpdateAnchorRequest& req, v1::Anchor
   };
   if (req.has_parent_object_id()) {
     if (!req.parent_object_id().empty() && state->index(req.parent_object_id()) < 0) {
-      return not_found("parent_object_id: no object " + wire::quoted(req.parent_object_id()) + " in scene " + wire::quoted(scene_id));
+      return not_found("parent_object_id: no object " + wire::quoted(req.parent_object_id()) + " in scene " +
+                       wire::quoted(scene_id));
     }
     const pj::Isometry3d T_world_anchor = T_world_stored(a.parent_object_id) * a.T_parent_anchor.T;
     a.parent_object_id = req.parent_object_id();
@@ -670,7 +692,9 @@ Status AnchorEngine::DeleteAnchor(const v1::DeleteAnchorRequest& req, v1::Delete
   std::string scene_id;
   LockedScene state = lock_scene_of_anchor(req.anchor_id(), &scene_id);
   if (!state) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
-  if (state->find_anchor(req.anchor_id()) == nullptr) return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
+  if (state->find_anchor(req.anchor_id()) == nullptr) {
+    return not_found("anchor_id: no anchor " + wire::quoted(req.anchor_id()));
+  }
   try {
     store_.delete_anchor(req.anchor_id());
   } catch (const StoreError& e) {
@@ -698,7 +722,9 @@ Status AnchorEngine::Raycast(const v1::RaycastRequest& req, v1::RaycastResponse*
   LockedScene state = lock_scene(req.scene_id());
   if (!state) return not_found("scene_id: no scene " + wire::quoted(req.scene_id()));
   pj::Vector3d origin, dir;
-  if (std::string err = wire::from_proto(req.origin_world(), "origin_world", false, &origin); !err.empty()) return invalid(err);
+  if (std::string err = wire::from_proto(req.origin_world(), "origin_world", false, &origin); !err.empty()) {
+    return invalid(err);
+  }
   if (std::string err = wire::direction_from_proto(req.direction_world(), "direction_world", &dir); !err.empty()) {
     return invalid(err);
   }
@@ -729,8 +755,9 @@ Status decode_frame(const v1::Image& image, int width, int height, cv::Mat3b* fr
     }
     const size_t expected = static_cast<size_t>(width) * height * 3;
     if (image.data().size() != expected) {
-      return invalid("rgb.data: " + std::to_string(image.data().size()) + " bytes, expected " + std::to_string(expected) +
-                     " for RAW_RGB8 " + std::to_string(width) + "x" + std::to_string(height));
+      return invalid("rgb.data: " + std::to_string(image.data().size()) + " bytes, expected " +
+                     std::to_string(expected) + " for RAW_RGB8 " + std::to_string(width) + "x" +
+                     std::to_string(height));
     }
     frame->create(height, width);
     std::memcpy(frame->data, image.data().data(), expected);
@@ -783,8 +810,8 @@ Status decode_depth(const v1::Image& image, int width, int height, std::vector<f
     const float d = (*depth_m)[i];
     if (d >= 0.0f) continue;  // false for NaN and negatives
     std::ostringstream msg;
-    msg << "depth.data: pixel (" << i % static_cast<size_t>(width) << ", " << i / static_cast<size_t>(width)
-        << ") is " << d << (std::isnan(d) ? "" : " m") << "; depth must be >= 0 metres (0 = unknown, +inf = nothing seen)";
+    msg << "depth.data: pixel (" << i % static_cast<size_t>(width) << ", " << i / static_cast<size_t>(width) << ") is "
+        << d << (std::isnan(d) ? "" : " m") << "; depth must be >= 0 metres (0 = unknown, +inf = nothing seen)";
     return invalid(msg.str());
   }
   return Status::OK;
@@ -821,7 +848,8 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   if (!v1::HiddenPolicy_IsValid(req.hidden())) {
     return invalid("hidden: " + std::to_string(req.hidden()) + " is not a HiddenPolicy (GHOST, HIDE or SOLID)");
   }
-  const double depth_tolerance_m = req.depth_tolerance_m() == 0.0 ? pj::kDefaultDepthTolerance_m : req.depth_tolerance_m();
+  const double depth_tolerance_m =
+      req.depth_tolerance_m() == 0.0 ? pj::kDefaultDepthTolerance_m : req.depth_tolerance_m();
   if (!(std::isfinite(depth_tolerance_m) && depth_tolerance_m > 0.0 && depth_tolerance_m <= 1.0)) {
     return invalid("depth_tolerance_m: " + std::to_string(req.depth_tolerance_m()) + " must be in [0, 1] metres");
   }
@@ -833,7 +861,9 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
        {std::tuple{req.overlay().has_grasp_rgb(), req.overlay().grasp_rgb(), "grasp_rgb", &style.grasp_rgb},
         std::tuple{req.overlay().has_place_rgb(), req.overlay().place_rgb(), "place_rgb", &style.place_rgb}}) {
     if (!has) continue;
-    if (hex > 0xFFFFFFu) return invalid(std::string("overlay.") + name + ": " + std::to_string(hex) + " is not 0xRRGGBB");
+    if (hex > 0xFFFFFFu) {
+      return invalid(std::string("overlay.") + name + ": " + std::to_string(hex) + " is not 0xRRGGBB");
+    }
     *rgb = cv::Vec3b(static_cast<uint8_t>(hex >> 16), static_cast<uint8_t>(hex >> 8), static_cast<uint8_t>(hex));
   }
   const bool want_frame = req.has_rgb();
@@ -882,8 +912,9 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
   }
   if (traced_pixels > options_.max_traced_pixels) {
     return Status(StatusCode::RESOURCE_EXHAUSTED,
-                  "camera: the drawn anchors cover " + std::to_string(traced_pixels) + " pixels to trace, over the limit of " +
-                      std::to_string(options_.max_traced_pixels) + " per RenderMasks call (fewer or smaller anchors, or a smaller image)");
+                  "camera: the drawn anchors cover " + std::to_string(traced_pixels) +
+                      " pixels to trace, over the limit of " + std::to_string(options_.max_traced_pixels) +
+                      " per RenderMasks call (fewer or smaller anchors, or a smaller image)");
   }
   const Status kCancelled(StatusCode::CANCELLED, "the client cancelled or its deadline passed");
 
@@ -899,7 +930,8 @@ Status AnchorEngine::RenderMasks(const v1::RenderMasksRequest& req, v1::RenderMa
       const std::string key = a->anchor_id + size_key;
       mask = state->fixed.find(key);
       if (mask == nullptr) {
-        if (!state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask, depth, cancelled)) {
+        if (!state->renderer.render(state->rays, camera, anchor, pj::MaskMode::kDecal, &state->mask, depth,
+                                    cancelled)) {
           return kCancelled;
         }
         state->fixed.store(key, state->mask);

@@ -23,7 +23,9 @@ Status AnchorServiceImpl::admit(ServerContext* context) const {
   if (bearer_token_.empty()) return Status::OK;
   const auto& metadata = context->client_metadata();
   auto it = metadata.find("authorization");
-  if (it == metadata.end()) return Status(StatusCode::UNAUTHENTICATED, "authorization: missing 'Bearer <token>' metadata");
+  if (it == metadata.end()) {
+    return Status(StatusCode::UNAUTHENTICATED, "authorization: missing 'Bearer <token>' metadata");
+  }
   const std::string expected = "Bearer " + bearer_token_;
   // Constant-time over the expected length: the comparison must not leak how many bytes matched.
   unsigned char diff = it->second.size() == expected.size() ? 0 : 1;
@@ -119,7 +121,8 @@ AnchorServer::AnchorServer(AnchorEngine& engine, const ServerConfig& config)
       throw std::runtime_error("TLS needs both a certificate and a key file");
     }
     grpc::SslServerCredentialsOptions ssl;
-    ssl.pem_key_cert_pairs.push_back({read_text(config.tls_key_file, "TLS key"), read_text(config.tls_cert_file, "TLS certificate")});
+    ssl.pem_key_cert_pairs.push_back(
+        {read_text(config.tls_key_file, "TLS key"), read_text(config.tls_cert_file, "TLS certificate")});
     credentials = grpc::SslServerCredentials(ssl);
   } else {
     credentials = grpc::InsecureServerCredentials();

@@ -76,7 +76,9 @@ std::string check_gltf_json(const std::string& json_text, uint64_t data_bytes) {
       }
       if (std::string(list) == "buffers") {
         const uint64_t length = item.value("byteLength", uint64_t{0});
-        if (length > data_bytes) return too_big("glTF buffers[" + std::to_string(i) + "].byteLength", length, data_bytes);
+        if (length > data_bytes) {
+          return too_big("glTF buffers[" + std::to_string(i) + "].byteLength", length, data_bytes);
+        }
       }
     }
   }
@@ -85,7 +87,9 @@ std::string check_gltf_json(const std::string& json_text, uint64_t data_bytes) {
       const nlohmann::json& view = doc["bufferViews"][i];
       if (!view.is_object()) continue;
       const uint64_t length = view.value("byteLength", uint64_t{0});
-      if (length > data_bytes) return too_big("glTF bufferViews[" + std::to_string(i) + "].byteLength", length, data_bytes);
+      if (length > data_bytes) {
+        return too_big("glTF bufferViews[" + std::to_string(i) + "].byteLength", length, data_bytes);
+      }
     }
   }
   if (doc.contains("accessors") && doc["accessors"].is_array()) {
@@ -96,14 +100,18 @@ std::string check_gltf_json(const std::string& json_text, uint64_t data_bytes) {
       // Saturating: a count near 2^64 must not wrap to something small.
       const uint64_t element = accessor_element_bytes(accessor);
       const uint64_t bytes = count > data_bytes ? UINT64_MAX : count * element;
-      if (bytes > data_bytes) return too_big("glTF accessors[" + std::to_string(i) + "] (count x element size)", bytes, data_bytes);
+      if (bytes > data_bytes) {
+        return too_big("glTF accessors[" + std::to_string(i) + "] (count x element size)", bytes, data_bytes);
+      }
     }
   }
   return {};
 }
 
 std::string check_glb(const std::string& b) {
-  if (b.size() < 20) return "GLB is " + std::to_string(b.size()) + " bytes, shorter than its 12-byte header and first chunk header";
+  if (b.size() < 20) {
+    return "GLB is " + std::to_string(b.size()) + " bytes, shorter than its 12-byte header and first chunk header";
+  }
   if (b.compare(0, 4, "glTF") != 0) return "GLB does not start with the magic 'glTF'";
   if (le32(b, 4) != 2) return "GLB version " + std::to_string(le32(b, 4)) + " is not 2";
   if (le32(b, 8) != b.size()) return too_big("GLB header length", le32(b, 8), b.size());
@@ -111,7 +119,9 @@ std::string check_glb(const std::string& b) {
   int chunk = 0;
   while (at + 8 <= b.size()) {
     const uint64_t length = le32(b, at), type = le32(b, at + 4);
-    if (length > b.size() - at - 8) return too_big("GLB chunk " + std::to_string(chunk) + " length", length, b.size() - at - 8);
+    if (length > b.size() - at - 8) {
+      return too_big("GLB chunk " + std::to_string(chunk) + " length", length, b.size() - at - 8);
+    }
     if (chunk == 0) {
       if (type != 0x4E4F534Au) return "GLB's first chunk is not JSON";
       if (std::string err = check_gltf_json(b.substr(at + 8, length), b.size()); !err.empty()) return err;
@@ -146,7 +156,9 @@ std::string check_ply(const std::string& b) {
     std::string keyword, name;
     if (words >> keyword && keyword == "element") {
       long double count = -1;
-      if (!(words >> name >> count) || count < 0) return "PLY header line '" + line.substr(0, 80) + "' is not 'element <name> <count>'";
+      if (!(words >> name >> count) || count < 0) {
+        return "PLY header line '" + line.substr(0, 80) + "' is not 'element <name> <count>'";
+      }
       counts.push_back(count > 1e19L ? UINT64_MAX : static_cast<uint64_t>(count));
     }
   }
@@ -160,8 +172,8 @@ std::string check_off(const std::string& b) {
   if (magic.find("OFF") == std::string::npos) return {};  // let the parser say what is wrong
   long double nv = 0, nf = 0;
   if (!(in >> nv >> nf) || nv < 0 || nf < 0) return "OFF header does not give vertex and face counts";
-  return check_counts("OFF header", {static_cast<uint64_t>(std::min(nv, 1e19L)), static_cast<uint64_t>(std::min(nf, 1e19L))},
-                      b.size());
+  return check_counts(
+      "OFF header", {static_cast<uint64_t>(std::min(nv, 1e19L)), static_cast<uint64_t>(std::min(nf, 1e19L))}, b.size());
 }
 
 std::string check_stl(const std::string& b) {
@@ -169,7 +181,9 @@ std::string check_stl(const std::string& b) {
   if (b.size() < 84) return "binary STL is " + std::to_string(b.size()) + " bytes, shorter than its 84-byte header";
   const uint64_t triangles = le32(b, 80);
   const uint64_t needed = 84 + 50 * triangles;
-  if (needed > b.size()) return too_big("binary STL triangle count " + std::to_string(triangles) + " (50 bytes each)", needed, b.size());
+  if (needed > b.size()) {
+    return too_big("binary STL triangle count " + std::to_string(triangles) + " (50 bytes each)", needed, b.size());
+  }
   return {};
 }
 
