@@ -29,7 +29,7 @@
 #include "dataset_stats.hpp"
 #include "episode_json.hpp"
 #include "progress.hpp"
-#include "spacevla/anchor_server/service.hpp"
+#include "spacevla/anchor_server/engine.hpp"
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
 #include "spacevla/sim_backend/label_motion.hpp"
@@ -158,10 +158,12 @@ class Worker {
  public:
   // `created_utc` names the episode directories (the dataset's creation time: a resume names its
   // episodes as the interrupted run would have). Without anchors no anchor client is made at all.
-  Worker(const CollectOptions& o, const std::string& address, int id, std::string created_utc)
+  // `engine`: collect's own anchor server, called in process; null with --server (over gRPC).
+  Worker(const CollectOptions& o, anchor_server::AnchorEngine* engine, const std::string& address, int id,
+         std::string created_utc)
       : options_(o), created_utc_(std::move(created_utc)), sim_(sim_options(o)) {
     if (!o.anchors) return;
-    client_ = std::make_unique<AnchorClient>(address, o.token);
+    client_ = engine != nullptr ? std::make_unique<AnchorClient>(*engine) : std::make_unique<AnchorClient>(address, o.token);
     // Scene ids carry the pid: two collects may share one --server.
     marker_ = std::make_unique<AnchorMarker>(*client_, "collect_" + std::to_string(::getpid()) + "_w" + std::to_string(id),
                                              MarkerOptions{parse_mask_mode(o.mode), 0.5});
@@ -589,9 +591,10 @@ CollectSummary run_collect(const CollectOptions& options) {
   summary.episodes = options.episodes;
   summary.resumed = options.episodes - static_cast<int>(pending.size());
 
+  // Without --server, collect's own anchor engine, called in process by every worker (the engine is
+  // thread-safe; each worker marks its own scene).
   std::unique_ptr<anchor_server::AnchorEngine> engine;
-  std::unique_ptr<anchor_server::AnchorServer> server;
-  std::string address = options.server;
+  const std::string address = options.server;
   const fs::path db = out_dir / ".collect_anchors.db";
   if (address.empty() && options.anchors && !pending.empty()) {
     anchor_server::EngineOptions engine_options;
@@ -599,10 +602,6 @@ CollectSummary run_collect(const CollectOptions& options) {
     engine_options.assets_dir = options.assets_dir;
     for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(engine_options.db_path + suffix);
     engine = std::make_unique<anchor_server::AnchorEngine>(engine_options);
-    anchor_server::ServerConfig server_config;
-    server_config.listen_address = "127.0.0.1:0";
-    server = std::make_unique<anchor_server::AnchorServer>(*engine, server_config);
-    address = "127.0.0.1:" + std::to_string(server->port());
   }
 
   if (!pending.empty()) {
@@ -619,7 +618,7 @@ CollectSummary run_collect(const CollectOptions& options) {
     std::exception_ptr failure;
     auto work = [&](int id) {
       try {
-        Worker worker(options, address, id, created_utc);
+        Worker worker(options, engine.get(), address, id, created_utc);
         for (size_t k; !stop && (k = next++) < pending.size();) {
           const int index = pending[k];
           const EpisodeOutcome outcome = worker.collect(index, out_dir);
@@ -646,7 +645,6 @@ CollectSummary run_collect(const CollectOptions& options) {
     if (progress) progress->finish();
     if (failure) std::rethrow_exception(failure);
   }
-  server.reset();
   engine.reset();
   for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(db.string() + suffix);
 

@@ -243,7 +243,11 @@ int run_demo(const DemoOptions& options) {
   } else {
     std::cout << "anchor server " << address << "\n";
   }
-  AnchorClient client(address, options.token);
+  // The marking talks to our own server in process (no loopback transport: bench/bench_loop_marks);
+  // the XR authoring and a --server go over gRPC.
+  const std::unique_ptr<AnchorClient> client_owner =
+      engine ? std::make_unique<AnchorClient>(*engine) : std::make_unique<AnchorClient>(address, options.token);
+  AnchorClient& client = *client_owner;
 
   // 2. The simulator and the episode.
   sb::SimOptions sim_options;
