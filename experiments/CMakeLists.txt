@@ -3,7 +3,7 @@ add_library(spacevla_experiments STATIC anchor_client.cpp demo.cpp anchors_cli.c
   dataset_stats.cpp episode_json.cpp progress.cpp)
 target_include_directories(spacevla_experiments PUBLIC .)
 target_link_libraries(spacevla_experiments
-  PUBLIC spacevla_anchor_core spacevla_projection spacevla_wire spacevla_sim_rollout spacevla_xr_client CLI11::CLI11
+  PUBLIC spacevla_anchor_core spacevla_projection spacevla_wire spacevla_wire_status spacevla_sim_rollout spacevla_xr_client CLI11::CLI11
     nlohmann_json::nlohmann_json
   PRIVATE opencv_imgproc)
 

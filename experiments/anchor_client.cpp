@@ -1,24 +1,10 @@
 #include "anchor_client.hpp"
 
+#include "spacevla/wire/status_name.hpp"
+
 namespace spacevla::experiments {
 
-std::string RpcError::code_name(grpc::StatusCode code) {
-  switch (code) {
-    case grpc::OK: return "OK";
-    case grpc::CANCELLED: return "CANCELLED";
-    case grpc::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
-    case grpc::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
-    case grpc::NOT_FOUND: return "NOT_FOUND";
-    case grpc::ALREADY_EXISTS: return "ALREADY_EXISTS";
-    case grpc::PERMISSION_DENIED: return "PERMISSION_DENIED";
-    case grpc::UNAUTHENTICATED: return "UNAUTHENTICATED";
-    case grpc::RESOURCE_EXHAUSTED: return "RESOURCE_EXHAUSTED";
-    case grpc::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
-    case grpc::UNAVAILABLE: return "UNAVAILABLE";
-    case grpc::INTERNAL: return "INTERNAL";
-    default: return "code " + std::to_string(static_cast<int>(code));
-  }
-}
+std::string RpcError::code_name(grpc::StatusCode code) { return wire::status_code_name(code); }
 
 AnchorClient::AnchorClient(const std::string& address, std::string token, std::chrono::milliseconds deadline)
     : token_(std::move(token)), deadline_(deadline) {

@@ -60,3 +60,8 @@ add_custom_target(spacevla_python_stubs ALL DEPENDS ${py_gen})
 add_library(spacevla_wire STATIC convert/src/convert.cpp)
 target_include_directories(spacevla_wire PUBLIC convert/include)
 target_link_libraries(spacevla_wire PUBLIC spacevla_protos spacevla_projection)
+
+# Header-only: gRPC status code names for messages (no projection dependency).
+add_library(spacevla_wire_status INTERFACE)
+target_include_directories(spacevla_wire_status INTERFACE status/include)
+target_link_libraries(spacevla_wire_status INTERFACE gRPC::grpc++)

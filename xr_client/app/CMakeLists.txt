@@ -5,7 +5,7 @@ add_library(spacevla_xr_client STATIC src/calibration.cpp src/anchor_link.cpp sr
 target_include_directories(spacevla_xr_client PUBLIC include)
 # The trace format (not the runtime) for the scripted XR user; the manifest it points the loader at.
 target_link_libraries(spacevla_xr_client
-  PUBLIC spacevla_protos gRPC::grpc++ Eigen3::Eigen OpenXR::openxr_loader Threads::Threads
+  PUBLIC spacevla_protos spacevla_wire_status gRPC::grpc++ Eigen3::Eigen OpenXR::openxr_loader Threads::Threads
   PRIVATE nlohmann_json::nlohmann_json spacevla_sim_headset_trace)
 target_compile_definitions(spacevla_xr_client PRIVATE SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
 add_dependencies(spacevla_xr_client sim_headset)

@@ -19,6 +19,7 @@
 #include <string>
 #include <thread>
 
+#include "spacevla/wire/status_name.hpp"
 #include "spacevla/v1/anchor.grpc.pb.h"
 
 namespace spacevla::xr_client {
@@ -96,8 +97,7 @@ class AnchorLink {
   std::thread watch_thread_;
 };
 
-// "UNAVAILABLE" etc.
-std::string status_code_name(grpc::StatusCode code);
+using wire::status_code_name;  // "UNAVAILABLE" etc.
 // Unreachable or timed out, as opposed to a request the server refused.
 bool is_transport_failure(const grpc::Status& s);
 
