@@ -1,6 +1,7 @@
 #include "spacevla/policy/policy_wire.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <cstring>
 #include <limits>
 
@@ -138,6 +139,13 @@ std::string from_proto(const v1::PredictRequest& request, const InputLimits& lim
       return "stage: " + wire::enum_text("", request.stage()) + " is not a TaskStage (PRE_GRASP or POST_GRASP)";
   }
   out->unnorm_key = request.unnorm_key();
+  if (request.episode_id().size() > kMaxEpisodeIdBytes)
+    return "episode_id: " + std::to_string(request.episode_id().size()) + " bytes, at most " +
+           std::to_string(kMaxEpisodeIdBytes);
+  if (request.step_index() > static_cast<std::uint32_t>(std::numeric_limits<int>::max()))
+    return "step_index: " + std::to_string(request.step_index()) + " is too large";
+  out->episode_id = request.episode_id();
+  out->step_index = static_cast<int>(request.step_index());
   return {};
 }
 
@@ -167,6 +175,8 @@ void to_proto(const PolicyInput& input, v1::PredictRequest* out) {
   }
   out->set_stage(input.stage == TaskStage::kPostGrasp ? v1::POST_GRASP : v1::PRE_GRASP);
   out->set_unnorm_key(input.unnorm_key);
+  out->set_episode_id(input.episode_id);
+  out->set_step_index(static_cast<std::uint32_t>(std::max(0, input.step_index)));
 }
 
 void to_proto(const PolicyOutput& output, v1::PredictResponse* out) {

@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <vector>
@@ -32,6 +33,13 @@ struct PolicyInput {
   std::string instruction;         // natural language, non-empty
   TaskStage stage = TaskStage::kPreGrasp;
   std::string unnorm_key;          // dataset statistics key for un-normalising (empty: the policy's default)
+  // Episode identity for stateful policies (temporal ensembling of action chunks): the episode's id
+  // (empty: every call is a fresh episode) and the control step within it (0 right after the reset).
+  // A new id or step_index 0 starts a new episode.
+  std::string episode_id;
+  int step_index = 0;
 };
+
+inline constexpr std::size_t kMaxEpisodeIdBytes = 128;
 
 }  // namespace spacevla::policy
