@@ -30,5 +30,7 @@ target_link_libraries(spacevla_policy
   PUBLIC spacevla_policy_core spacevla_protos gRPC::grpc++ nlohmann_json::nlohmann_json
   PRIVATE spacevla_wire spacevla_projection CURL::libcurl OpenSSL::Crypto opencv_imgproc)
 
+add_subdirectory(tinyvla)
+
 add_executable(policy_server src/policy_server_main.cpp)
-target_link_libraries(policy_server PRIVATE spacevla_policy spacevla_wire CLI11::CLI11 Threads::Threads)
+target_link_libraries(policy_server PRIVATE spacevla_policy spacevla_tinyvla spacevla_wire CLI11::CLI11 Threads::Threads)

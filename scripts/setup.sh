@@ -10,6 +10,7 @@ PACKAGES=(
   libsqlite3-dev libgtest-dev libgmock-dev
   libopenxr-dev libopenxr-loader1          # the XR client and its simulated-headset runtime
   openxr-layer-corevalidation libopenxr-utils   # the tests run the app under Khronos core validation
+  libtorch-dev                             # tinyvla, the learned policy (libtorch 1.13, CPU)
   libmujoco-dev libqhull-dev                # MuJoCo's CMake target names /usr/include/libqhull_r
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libosmesa6-dev   # headless GL through Mesa
   python3 python3-grpcio python3-protobuf   # the example remote client

@@ -6,12 +6,14 @@
 #include <thread>
 
 #include "spacevla/policy/backends.hpp"
+#include "spacevla/tinyvla/backend.hpp"
 #include "spacevla/policy/policy_service.hpp"
 #include "spacevla/wire/stop_signals.hpp"
 
 int main(int argc, char** argv) {
   using namespace spacevla::policy;
-  const BackendRegistry registry = builtin_backends();
+  BackendRegistry registry = builtin_backends();
+  spacevla::tinyvla::register_tinyvla_backend(registry);
 
   std::string backends_help;
   for (const BackendInfo& b : registry.backends())
@@ -54,6 +56,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0, 4096));
   app.add_option("--target", backend.target, "grpc: host:port of the remote PolicyService");
+  app.add_option("--checkpoint", backend.checkpoint, "tinyvla: the checkpoint folder (tinyvla.json + weights.pt)");
   app.add_option("--hold-gripper", backend.hold_gripper, "hold: the gripper command it sends (0 closed, 1 open)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));

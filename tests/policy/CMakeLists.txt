@@ -21,7 +21,7 @@ gtest_discover_tests(policy_service_tests TEST_PREFIX "policy." DISCOVERY_TIMEOU
 # CI check: nothing policy/ builds links MuJoCo (no libmujoco among the shared libraries, no mj_ symbol).
 add_test(NAME policy.links_no_mujoco
   COMMAND ${CMAKE_COMMAND}
-    "-DBINARIES=$<TARGET_FILE:policy_server>;$<TARGET_FILE:policy_core_tests>;$<TARGET_FILE:policy_rest_tests>;$<TARGET_FILE:policy_service_tests>;$<TARGET_FILE:policy_python_example_tests>"
+    "-DBINARIES=$<TARGET_FILE:policy_server>;$<TARGET_FILE:policy_core_tests>;$<TARGET_FILE:policy_rest_tests>;$<TARGET_FILE:policy_service_tests>;$<TARGET_FILE:policy_python_example_tests>;$<TARGET_FILE:policy_tinyvla_tests>"
     -P "${CMAKE_CURRENT_SOURCE_DIR}/check_no_mujoco.cmake")
 set_tests_properties(policy.links_no_mujoco PROPERTIES LABELS unit TIMEOUT 60)
 
@@ -35,3 +35,8 @@ target_compile_definitions(policy_python_example_tests PRIVATE
   POLICY_SERVER_BIN="$<TARGET_FILE:policy_server>")
 add_dependencies(policy_python_example_tests policy_server spacevla_python_stubs)
 gtest_discover_tests(policy_python_example_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS "integration;python")
+
+# tinyvla (libtorch, MuJoCo-free): bins, vocabulary, checkpoints, the policy backend.
+add_executable(policy_tinyvla_tests tinyvla_test.cpp)
+target_link_libraries(policy_tinyvla_tests PRIVATE spacevla_tinyvla GTest::gtest_main)
+gtest_discover_tests(policy_tinyvla_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS unit)

@@ -24,6 +24,8 @@ struct BackendOptions {
   // grpc
   std::string target;
   int max_message_bytes = 64 << 20;
+  // tinyvla (policy/tinyvla: spacevla::tinyvla::register_tinyvla_backend)
+  std::string checkpoint;
   // hold
   double hold_gripper = 1.0;
 };

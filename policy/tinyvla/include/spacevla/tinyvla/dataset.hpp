@@ -1,0 +1,58 @@
+// A collected dataset (spacevla collect's paper layout, docs/DESIGN.md §6) in memory, ready to train on:
+// every frame area-downsampled once to image_size² uint8 (the frames are the bulk: 17 k frames at 128²
+// are 0.8 GB), its proprioception, and per episode the sequence of action labels from which the
+// training chunks (actions t .. t+chunk-1) are cut.
+//
+// Read: dataset.json (name, episodes: directory, split), dataset_statistics.json (the action statistics
+// under the dataset's name = unnorm_key), and per episode openvla_train.jsonl (image, instruction, action
+// per step) and trajectory.jsonl (T_world_tcp, gripper_opening, stage of the same steps). Anything
+// missing or inconsistent is a DatasetError naming the file (and line); nothing is written.
+//
+// DAgger rounds append episodes (add_episode) whose labels are the expert's actions at the states the
+// policy visited.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <functional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "spacevla/policy/action.hpp"
+#include "spacevla/policy/dataset_statistics.hpp"
+#include "spacevla/tinyvla/features.hpp"
+
+namespace spacevla::tinyvla {
+
+class DatasetError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct EpisodeFrames {
+  std::string name;                    // directory (or "dagger-r1-seed-7")
+  std::string instruction;
+  bool train = true;                   // split
+  std::vector<cv::Mat3b> images;       // image_size², one per step with an action
+  std::vector<Proprio> proprio;        // raw (not normalised)
+  std::vector<policy::Action> labels;  // the action to take from that step's state
+  std::vector<policy::TaskStage> stages;
+};
+
+struct LoadedDataset {
+  std::string root;
+  std::string unnorm_key;                       // dataset.json "name"
+  policy::DatasetStatistics statistics;         // dataset_statistics.json
+  std::string statistics_json;                  // its text (stored with the weights)
+  std::vector<EpisodeFrames> episodes;
+  std::size_t frames(bool train) const;
+};
+
+// Reads `root`. image_size: the side frames are downsampled to. `progress(done, total)` after each
+// episode (may be empty). threads: PNG decoding in parallel.
+LoadedDataset load_dataset(const std::string& root, int image_size, int threads,
+                           const std::function<void(int, int)>& progress = {});
+
+}  // namespace spacevla::tinyvla

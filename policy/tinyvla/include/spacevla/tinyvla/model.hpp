@@ -1,0 +1,81 @@
+// tinyvla: SpaceVLA's own small vision-language-action network (libtorch), trained on the 2-core CPU.
+//
+// In:  the anchor-marked RGB frame, area-downsampled to image_size² (features.hpp), with two CoordConv
+//      channels; the instruction as word ids (instruction_vocab.hpp); proprioception (TCP position,
+//      the first two columns of R_world_tcp, gripper opening, task stage; normalised, features.hpp).
+// Out: a chunk of `chunk` future actions, each of the 7 dimensions as a distribution over OpenVLA's
+//      255 action-bin centres on [-1, 1] (action_tokenizer.hpp): BOUNDS_Q99-normalised deltas, the
+//      gripper's raw [0, 1] value. Decoded by expectation, so outputs mean what OpenVLA's would.
+//
+// Why this shape (robomimic / ACT's small-data habits, sized for 2 CPU cores):
+//   * 4 strided convolutions with GroupNorm (batch statistics are noisy at batch 64 and meaningless at
+//     inference), then a 1x1 convolution to `keypoints` maps and a spatial softmax: each map becomes an
+//     expected (x, y) image position — where the green / blue marks, the gripper and the object are —
+//     to sub-cell precision, which is what a reaching policy needs; a global average of the last
+//     features adds appearance (which object, which way it faces).
+//   * CoordConv channels let the first layers know absolute image position (the camera is fixed per
+//     episode: a pixel's place says where on the table it is).
+//   * The head predicts all chunk x 7 distributions from one 256-d code through a low-rank bin decoder
+//     (per (step, dimension) a bin_embed-d vector, one shared bin_embed -> 255 projection plus a bias per
+//     (step, dimension)): 35 k parameters instead of 3.7 M for a full 256 -> 8 x 7 x 255 layer.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+
+namespace spacevla::tinyvla {
+
+inline constexpr int kActionDims = 7;
+inline constexpr int kBinCentres = 255;   // OpenVLA: 256 bin edges on [-1, 1], 255 centres
+inline constexpr int kProprioDims = 11;   // features.hpp
+
+struct TinyVlaConfig {
+  int image_size = 128;   // input side, pixels (frames are area-downsampled to it)
+  int channels1 = 16, channels2 = 32, channels3 = 64;
+  int keypoints = 32;
+  int chunk = 8;          // future actions predicted per step
+  int hidden = 256;
+  int bin_embed = 32;
+  int word_dim = 16;
+  int vocab_size = 2;     // instruction_vocab.hpp: 0 padding, 1 unknown, then the words
+  bool use_proprio = true;
+};
+
+class TinyVlaNetImpl : public torch::nn::Module {
+ public:
+  explicit TinyVlaNetImpl(const TinyVlaConfig& config);
+
+  // images: float (B, 3, S, S) in [0, 1]; proprio: float (B, kProprioDims), normalised; words: int64
+  // (B, L), 0-padded. Returns logits (B, chunk, kActionDims, kBinCentres).
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& proprio, const torch::Tensor& words);
+
+  // The spatial-softmax keypoints of the last forward(): (B, keypoints, 2) in [-1, 1] (x right, y
+  // down), for pictures of what the network attends to.
+  const torch::Tensor& last_keypoints() const { return keypoints_xy_; }
+  const TinyVlaConfig& config() const { return config_; }
+
+ private:
+  TinyVlaConfig config_;
+  torch::nn::Sequential encoder_{nullptr};
+  torch::nn::Conv2d keypoint_conv_{nullptr};
+  torch::Tensor softmax_log_temperature_;
+  torch::nn::Embedding words_{nullptr};
+  torch::nn::Linear proprio_fc_{nullptr}, fc1_{nullptr}, fc2_{nullptr}, to_bins_{nullptr};
+  torch::Tensor bin_projection_, bin_bias_;  // (bin_embed, kBinCentres), (chunk * kActionDims, kBinCentres)
+  torch::Tensor coords_;                     // (1, 2, S, S) CoordConv channels
+  torch::Tensor keypoints_xy_;
+};
+TORCH_MODULE(TinyVlaNet);
+
+// The value of each bin centre, (kBinCentres,) float: OpenVLA's centres on [-1, 1].
+torch::Tensor bin_centres();
+
+// Expected value per (step, dimension) of logits (..., kBinCentres) -> (...,).
+torch::Tensor decode_expectation(const torch::Tensor& logits);
+
+// Soft targets: for values (..., ) in [-1, 1], a Gaussian over the bin centres with sigma_bins bin widths,
+// normalised (..., kBinCentres). sigma_bins 0: one-hot on the nearest centre.
+torch::Tensor gaussian_bin_targets(const torch::Tensor& values, double sigma_bins);
+
+}  // namespace spacevla::tinyvla

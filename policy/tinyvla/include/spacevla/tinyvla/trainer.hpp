@@ -1,0 +1,117 @@
+// Trains tinyvla on a LoadedDataset (dataset.hpp): AdamW with a cosine learning-rate decay over the
+// planned steps (the epoch count or the wall-clock budget, whichever ends first), soft cross-entropy
+// against Gaussian-smoothed bin targets for every (chunk step, dimension), random-shift (±shift_px,
+// border replicated) and mild brightness / contrast augmentation (no hue jitter: it would confuse the
+// green and blue marks), per-epoch validation on the val split:
+//   * val_loss: the same loss on every val_stride-th val frame;
+//   * translation_error_cm: mean 100 ||dp_pred - dp_label|| of the next step (chunk[0], offline);
+//   * grasp_error_cm / place_error_cm: the paper's event-level action error (docs/DESIGN.md §7), the
+//     same at each val episode's grasp event (the first step whose label closes the gripper) and place
+//     event (the first later step whose label opens it).
+// The trainer owns the network; DAgger appends episodes between train() calls and trains on.
+#pragma once
+
+#include <functional>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "spacevla/policy/action_tokenizer.hpp"
+#include "spacevla/tinyvla/checkpoint.hpp"
+#include "spacevla/tinyvla/dataset.hpp"
+
+namespace spacevla::tinyvla {
+
+struct TrainOptions {
+  int epochs = 20;
+  double budget_minutes = 0;  // wall-clock limit for this train() call; 0 = none
+  int batch = 64;
+  double learning_rate = 1e-3;
+  double final_learning_rate = 5e-5;
+  double weight_decay = 1e-4;
+  int shift_px = 3;
+  double brightness = 0.05;   // additive, in [0, 1] intensity units, uniform +-
+  double contrast = 0.1;      // multiplicative, uniform 1 +-
+  double sigma_bins = 1.5;    // target smoothing
+  int val_stride = 2;
+  uint64_t seed = 0;
+};
+
+struct EpochRecord {
+  int epoch = 0;        // 1-based, counted over all train() calls
+  int round = 0;        // DAgger round (0: the demonstrations)
+  double train_loss = 0;
+  double val_loss = 0;
+  double translation_error_cm = 0;
+  double grasp_error_cm = 0, place_error_cm = 0;
+  double samples_per_s = 0;
+  double elapsed_s = 0;  // since the trainer was made
+  double learning_rate = 0;
+  std::size_t train_frames = 0;
+  bool last_of_call = false;  // the last epoch of this train() call (its epochs or its budget ran out)
+  std::optional<double> closed_loop_success;  // when an evaluator ran (experiments' train command)
+};
+
+struct TrainProgress {
+  int epoch = 0, epochs = 0;
+  long step = 0, steps = 0;  // within this train() call
+  double loss = 0;           // running mean
+  double samples_per_s = 0;
+  double eta_s = 0;
+};
+
+class Trainer {
+ public:
+  // Takes the dataset (moved in). The vocabulary and the proprioception normaliser come from its train
+  // split; `config.vocab_size` is set from the vocabulary.
+  Trainer(TinyVlaConfig config, LoadedDataset data, uint64_t seed);
+
+  // Trains; calls `on_epoch` after each epoch's validation (it may run a closed-loop evaluation and
+  // set closed_loop_success), `on_progress` every few steps.
+  void train(const TrainOptions& options, const std::function<void(EpochRecord&)>& on_epoch = {},
+             const std::function<void(const TrainProgress&)>& on_progress = {});
+
+  // Adds an episode (e.g. DAgger: the states the policy visited, labelled by the expert) to the train
+  // split; its images must be image_size² already.
+  void add_episode(EpisodeFrames episode);
+  void set_round(int round) { round_ = round; }
+
+  EpochRecord validate();
+  // A checkpoint of the current weights (shares the network: copy before training on).
+  Checkpoint checkpoint() const;
+  Checkpoint snapshot() const;  // deep copy of the weights
+  const std::vector<EpochRecord>& history() const { return history_; }
+  const LoadedDataset& data() const { return data_; }
+  TinyVlaNet net() const { return net_; }
+
+ private:
+  struct Index {
+    int episode;
+    int step;
+  };
+  void rebuild_index();
+  void fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8, torch::Tensor& proprio,
+                  torch::Tensor& words, torch::Tensor& targets);
+  torch::Tensor loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
+
+  TinyVlaConfig config_;
+  LoadedDataset data_;
+  InstructionVocab vocab_;
+  ProprioNormalizer proprio_;
+  std::unique_ptr<policy::ActionNormalizer> normalizer_;
+  TinyVlaNet net_{nullptr};
+  std::unique_ptr<torch::optim::AdamW> optimizer_;
+  std::mt19937_64 rng_;
+  std::vector<Index> train_index_, val_index_;
+  std::vector<std::vector<policy::Action>> normalized_labels_;  // per episode
+  std::vector<std::vector<int64_t>> words_;                     // per episode
+  std::vector<EpochRecord> history_;
+  int round_ = 0;
+  double sigma_bins_ = 1.5;
+  int shift_px_ = 3;
+  int val_stride_ = 2;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace spacevla::tinyvla

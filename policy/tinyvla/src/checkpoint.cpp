@@ -1,0 +1,100 @@
+#include "spacevla/tinyvla/checkpoint.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace spacevla::tinyvla {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+json config_to_json(const TinyVlaConfig& c) {
+  return {{"image_size", c.image_size}, {"channels", {c.channels1, c.channels2, c.channels3}},
+          {"keypoints", c.keypoints},   {"chunk", c.chunk},
+          {"hidden", c.hidden},         {"bin_embed", c.bin_embed},
+          {"word_dim", c.word_dim},     {"vocab_size", c.vocab_size},
+          {"use_proprio", c.use_proprio}};
+}
+
+TinyVlaConfig config_from_json(const json& j) {
+  TinyVlaConfig c;
+  try {
+    c.image_size = j.at("image_size").get<int>();
+    c.channels1 = j.at("channels").at(0).get<int>();
+    c.channels2 = j.at("channels").at(1).get<int>();
+    c.channels3 = j.at("channels").at(2).get<int>();
+    c.keypoints = j.at("keypoints").get<int>();
+    c.chunk = j.at("chunk").get<int>();
+    c.hidden = j.at("hidden").get<int>();
+    c.bin_embed = j.at("bin_embed").get<int>();
+    c.word_dim = j.at("word_dim").get<int>();
+    c.vocab_size = j.at("vocab_size").get<int>();
+    c.use_proprio = j.at("use_proprio").get<bool>();
+  } catch (const json::exception& e) {
+    throw std::invalid_argument(std::string("config: ") + e.what());
+  }
+  return c;
+}
+
+void save_checkpoint(const Checkpoint& ck, const std::string& dir_str) {
+  const fs::path dir(dir_str);
+  fs::create_directories(dir);
+  json meta = {{"format", kCheckpointFormat},
+               {"config", config_to_json(ck.config)},
+               {"vocabulary", ck.vocab.to_json()},
+               {"proprio", ck.proprio.to_json()},
+               {"unnorm_key", ck.unnorm_key},
+               {"dataset_statistics", json::parse(ck.statistics_json)},
+               {"instruction", ck.instruction},
+               {"training", ck.training}};
+  const fs::path weights_tmp = dir / "weights.pt.tmp", meta_tmp = dir / "tinyvla.json.tmp";
+  torch::save(ck.net, weights_tmp.string());
+  {
+    std::ofstream out(meta_tmp);
+    out << meta.dump(1) << "\n";
+    if (!out) throw std::runtime_error(meta_tmp.string() + ": write failed");
+  }
+  fs::rename(weights_tmp, dir / "weights.pt");
+  fs::rename(meta_tmp, dir / "tinyvla.json");
+}
+
+Checkpoint load_checkpoint(const std::string& dir_str) {
+  const fs::path dir(dir_str);
+  const fs::path meta_path = dir / "tinyvla.json", weights_path = dir / "weights.pt";
+  std::ifstream in(meta_path);
+  if (!in) throw std::runtime_error(meta_path.string() + ": cannot be read (not a tinyvla checkpoint folder?)");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  Checkpoint ck;
+  try {
+    const json meta = json::parse(ss.str());
+    if (meta.value("format", "") != kCheckpointFormat)
+      throw std::invalid_argument("format: expected \"" + std::string(kCheckpointFormat) + "\"");
+    ck.config = config_from_json(meta.at("config"));
+    ck.vocab = InstructionVocab::from_json(meta.at("vocabulary"));
+    if (ck.vocab.size() != ck.config.vocab_size)
+      throw std::invalid_argument("vocabulary: " + std::to_string(ck.vocab.size()) + " ids, config.vocab_size " +
+                                  std::to_string(ck.config.vocab_size));
+    ck.proprio = ProprioNormalizer::from_json(meta.at("proprio"));
+    ck.unnorm_key = meta.at("unnorm_key").get<std::string>();
+    ck.statistics_json = meta.at("dataset_statistics").dump();
+    ck.instruction = meta.value("instruction", "");
+    ck.training = meta.value("training", json::object());
+    // The statistics must hold the key (checked again by the policy).
+    (void)policy::DatasetStatistics::parse(ck.statistics_json, meta_path.string()).at(ck.unnorm_key);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(meta_path.string() + ": " + e.what());
+  }
+  ck.net = TinyVlaNet(ck.config);
+  try {
+    torch::load(ck.net, weights_path.string());
+  } catch (const std::exception& e) {
+    throw std::runtime_error(weights_path.string() + ": cannot load the weights (" +
+                             std::string(e.what()).substr(0, 200) + ")");
+  }
+  ck.net->eval();
+  return ck;
+}
+
+}  // namespace spacevla::tinyvla

@@ -1,0 +1,200 @@
+#include "spacevla/tinyvla/dataset.hpp"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+namespace spacevla::tinyvla {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw DatasetError(path.string() + ": cannot be read (missing?)");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+json parse_json(const std::string& text, const std::string& where) {
+  try {
+    return json::parse(text);
+  } catch (const json::exception& e) {
+    throw DatasetError(where + ": not valid JSON (" + e.what() + ")");
+  }
+}
+
+std::vector<json> read_jsonl(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw DatasetError(path.string() + ": cannot be read (missing?)");
+  std::vector<json> lines;
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    if (line.empty()) continue;
+    lines.push_back(parse_json(line, path.string() + ":" + std::to_string(n)));
+  }
+  return lines;
+}
+
+Eigen::Isometry3d pose_of(const json& j, const std::string& where) {
+  if (!j.is_object() || !j.contains("p") || !j.contains("q_wxyz") || j["p"].size() != 3 || j["q_wxyz"].size() != 4)
+    throw DatasetError(where + ": expected {\"p\": [3], \"q_wxyz\": [4]}");
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(j["p"][0].get<double>(), j["p"][1].get<double>(), j["p"][2].get<double>());
+  Eigen::Quaterniond q(j["q_wxyz"][0].get<double>(), j["q_wxyz"][1].get<double>(), j["q_wxyz"][2].get<double>(),
+                       j["q_wxyz"][3].get<double>());
+  if (!std::isfinite(q.norm()) || q.norm() < 0.5) throw DatasetError(where + ".q_wxyz: not a unit quaternion");
+  T.linear() = q.normalized().toRotationMatrix();
+  return T;
+}
+
+struct EpisodeRef {
+  std::string directory;
+  bool train = true;
+};
+
+void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, EpisodeFrames* out,
+                  cv::Size* frame_size, std::mutex* size_mutex) {
+  const fs::path dir = root / ref.directory;
+  const fs::path samples_path = dir / "openvla_train.jsonl";
+  const fs::path trajectory_path = dir / "trajectory.jsonl";
+  const auto samples = read_jsonl(samples_path);
+  const auto trajectory = read_jsonl(trajectory_path);
+  if (samples.empty()) throw DatasetError(samples_path.string() + ": no samples");
+  if (trajectory.size() < samples.size())
+    throw DatasetError(trajectory_path.string() + ": " + std::to_string(trajectory.size()) + " steps for " +
+                       std::to_string(samples.size()) + " samples in openvla_train.jsonl");
+  out->name = ref.directory;
+  out->train = ref.train;
+  out->images.resize(samples.size());
+  out->proprio.resize(samples.size());
+  out->labels.resize(samples.size());
+  out->stages.resize(samples.size());
+  cv::Mat3b small;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const std::string where = samples_path.string() + ":" + std::to_string(i + 1);
+    const json& s = samples[i];
+    if (!s.contains("image") || !s.contains("action") || !s.contains("instruction"))
+      throw DatasetError(where + ": expected image, action and instruction");
+    if (!s["action"].is_array() || s["action"].size() != policy::kActionSize)
+      throw DatasetError(where + ".action: expected " + std::to_string(policy::kActionSize) + " numbers");
+    for (std::size_t d = 0; d < policy::kActionSize; ++d) out->labels[i][d] = s["action"][d].get<double>();
+    if (const std::string e = policy::action_error(out->labels[i]); !e.empty()) throw DatasetError(where + ": " + e);
+    if (i == 0) out->instruction = s["instruction"].get<std::string>();
+    // The image path is relative to the dataset root (the top-level jsonl) or to the episode.
+    fs::path image = dir / s["image"].get<std::string>();
+    if (!fs::exists(image)) image = root / s["image"].get<std::string>();
+    cv::Mat bgr = cv::imread(image.string(), cv::IMREAD_COLOR);
+    if (bgr.empty()) throw DatasetError(image.string() + ": missing or not a readable image");
+    {
+      std::lock_guard<std::mutex> lock(*size_mutex);
+      if (frame_size->width == 0) *frame_size = bgr.size();
+      if (bgr.size() != *frame_size)
+        throw DatasetError(image.string() + ": " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows) +
+                           ", the dataset's frames are " + std::to_string(frame_size->width) + "x" +
+                           std::to_string(frame_size->height));
+    }
+    cv::Mat3b rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    downsample_frame(rgb, image_size, &small);
+    out->images[i] = small.clone();
+    const json& t = trajectory[i];
+    const std::string twhere = trajectory_path.string() + ":" + std::to_string(i + 1);
+    if (!t.contains("step") || t["step"].get<std::size_t>() != i)
+      throw DatasetError(twhere + ": step " + (t.contains("step") ? t["step"].dump() : "missing") + ", expected " +
+                         std::to_string(i));
+    if (!t.contains("T_world_tcp") || !t.contains("gripper_opening") || !t.contains("stage"))
+      throw DatasetError(twhere + ": expected T_world_tcp, gripper_opening and stage");
+    const std::string stage = t["stage"].get<std::string>();
+    out->stages[i] = stage == "POST_GRASP" ? policy::TaskStage::kPostGrasp : policy::TaskStage::kPreGrasp;
+    out->proprio[i] = proprio_features(pose_of(t["T_world_tcp"], twhere + ".T_world_tcp"),
+                                       t["gripper_opening"].get<double>(), out->stages[i]);
+  }
+}
+
+}  // namespace
+
+std::size_t LoadedDataset::frames(bool train) const {
+  std::size_t n = 0;
+  for (const auto& e : episodes)
+    if (e.train == train) n += e.images.size();
+  return n;
+}
+
+LoadedDataset load_dataset(const std::string& root_str, int image_size, int threads,
+                           const std::function<void(int, int)>& progress) {
+  const fs::path root(root_str);
+  if (!fs::is_directory(root)) throw DatasetError(root_str + ": not a directory");
+  const fs::path manifest_path = root / "dataset.json";
+  const json manifest = parse_json(read_text(manifest_path), manifest_path.string());
+  if (!manifest.contains("name") || !manifest["name"].is_string() || !manifest.contains("episodes") ||
+      !manifest["episodes"].is_array())
+    throw DatasetError(manifest_path.string() + ": expected \"name\" and \"episodes\" (spacevla collect's manifest)");
+  LoadedDataset data;
+  data.root = root_str;
+  data.unnorm_key = manifest["name"].get<std::string>();
+  const fs::path stats_path = root / "dataset_statistics.json";
+  data.statistics_json = read_text(stats_path);
+  try {
+    data.statistics = policy::DatasetStatistics::parse(data.statistics_json, stats_path.string());
+    (void)data.statistics.at(data.unnorm_key);
+  } catch (const std::exception& e) {
+    throw DatasetError(e.what());
+  }
+  std::vector<EpisodeRef> refs;
+  for (std::size_t i = 0; i < manifest["episodes"].size(); ++i) {
+    const json& e = manifest["episodes"][i];
+    if (!e.contains("directory") || !e.contains("split"))
+      throw DatasetError(manifest_path.string() + ": episodes[" + std::to_string(i) + "]: expected directory and split");
+    refs.push_back({e["directory"].get<std::string>(), e["split"].get<std::string>() == "train"});
+  }
+  if (refs.empty()) throw DatasetError(manifest_path.string() + ": no episodes");
+  data.episodes.resize(refs.size());
+  std::atomic<std::size_t> next{0};
+  std::atomic<int> done{0};
+  std::mutex error_mutex, size_mutex, progress_mutex;
+  std::string error;
+  cv::Size frame_size(0, 0);
+  auto work = [&] {
+    for (;;) {
+      const std::size_t i = next++;
+      if (i >= refs.size()) return;
+      {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error.empty()) return;
+      }
+      try {
+        load_episode(root, refs[i], image_size, &data.episodes[i], &frame_size, &size_mutex);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (error.empty()) error = e.what();
+        return;
+      }
+      const int d = ++done;
+      if (progress) {
+        std::lock_guard<std::mutex> lock(progress_mutex);
+        progress(d, static_cast<int>(refs.size()));
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < std::max(1, threads); ++t) pool.emplace_back(work);
+  for (auto& t : pool) t.join();
+  if (!error.empty()) throw DatasetError(error);
+  if (data.frames(true) == 0) throw DatasetError(manifest_path.string() + ": no episode in the train split");
+  return data;
+}
+
+}  // namespace spacevla::tinyvla

@@ -1,0 +1,95 @@
+#include "spacevla/tinyvla/model.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace spacevla::tinyvla {
+namespace nn = torch::nn;
+
+namespace {
+nn::Sequential conv_block(nn::Sequential seq, int in, int out, int kernel, int stride) {
+  seq->push_back(nn::Conv2d(nn::Conv2dOptions(in, out, kernel).stride(stride).padding(kernel / 2)));
+  seq->push_back(nn::GroupNorm(nn::GroupNormOptions(8, out)));
+  seq->push_back(nn::ReLU());
+  return seq;
+}
+}  // namespace
+
+TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
+  if (c.image_size < 32 || c.image_size % 4 != 0)
+    throw std::invalid_argument("tinyvla: image_size " + std::to_string(c.image_size) + " must be >= 32 and a multiple of 4");
+  if (c.chunk < 1 || c.keypoints < 1 || c.vocab_size < 2)
+    throw std::invalid_argument("tinyvla: chunk, keypoints must be >= 1 and vocab_size >= 2");
+  nn::Sequential enc;
+  enc = conv_block(enc, 5, c.channels1, 5, 2);            // S/2
+  enc = conv_block(enc, c.channels1, c.channels2, 3, 2);  // S/4
+  enc = conv_block(enc, c.channels2, c.channels2, 3, 1);
+  enc = conv_block(enc, c.channels2, c.channels3, 3, 1);
+  encoder_ = register_module("encoder", enc);
+  keypoint_conv_ = register_module("keypoint_conv", nn::Conv2d(nn::Conv2dOptions(c.channels3, c.keypoints, 1)));
+  softmax_log_temperature_ = register_parameter("softmax_log_temperature", torch::zeros({1}));
+  words_ = register_module("words", nn::Embedding(nn::EmbeddingOptions(c.vocab_size, c.word_dim).padding_idx(0)));
+  const int proprio_features = c.use_proprio ? 64 : 0;
+  if (c.use_proprio) proprio_fc_ = register_module("proprio_fc", nn::Linear(kProprioDims, proprio_features));
+  fc1_ = register_module("fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim, c.hidden));
+  fc2_ = register_module("fc2", nn::Linear(c.hidden, c.hidden));
+  to_bins_ = register_module("to_bins", nn::Linear(c.hidden, c.chunk * kActionDims * c.bin_embed));
+  bin_projection_ = register_parameter("bin_projection", torch::randn({c.bin_embed, kBinCentres}) / std::sqrt(c.bin_embed));
+  bin_bias_ = register_parameter("bin_bias", torch::zeros({c.chunk * kActionDims, kBinCentres}));
+  const auto lin = torch::linspace(-1.0, 1.0, c.image_size);
+  coords_ = register_buffer("coords", torch::stack({lin.view({1, -1}).expand({c.image_size, c.image_size}),
+                                                    lin.view({-1, 1}).expand({c.image_size, c.image_size})})
+                                          .unsqueeze(0)
+                                          .contiguous());
+}
+
+torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::Tensor& proprio,
+                                      const torch::Tensor& words) {
+  const int64_t B = images.size(0);
+  auto x = torch::cat({images, coords_.expand({B, 2, config_.image_size, config_.image_size})}, 1);
+  auto features = encoder_->forward(x);  // (B, C, H, W)
+  const int64_t H = features.size(2), W = features.size(3);
+  auto maps = keypoint_conv_->forward(features) * torch::exp(softmax_log_temperature_);
+  auto attention = torch::softmax(maps.view({B, config_.keypoints, H * W}), -1).view({B, config_.keypoints, H, W});
+  const auto xs = torch::linspace(-1.0, 1.0, W), ys = torch::linspace(-1.0, 1.0, H);
+  auto kx = (attention.sum(2) * xs).sum(-1);  // (B, K)
+  auto ky = (attention.sum(3) * ys).sum(-1);
+  keypoints_xy_ = torch::stack({kx, ky}, -1).detach();
+  auto pooled = features.mean({2, 3});
+  // Instruction: the mean of its word embeddings (padding excluded).
+  auto mask = (words > 0).to(torch::kFloat).unsqueeze(-1);
+  auto text = (words_->forward(words) * mask).sum(1) / mask.sum(1).clamp_min(1.0);
+  std::vector<torch::Tensor> parts{kx, ky, pooled, text};
+  if (config_.use_proprio) parts.push_back(torch::relu(proprio_fc_->forward(proprio)));
+  auto h = torch::relu(fc1_->forward(torch::cat(parts, 1)));
+  h = torch::relu(fc2_->forward(h));
+  auto per_slot = to_bins_->forward(h).view({B, config_.chunk * kActionDims, config_.bin_embed});
+  auto logits = torch::matmul(per_slot, bin_projection_) + bin_bias_;
+  return logits.view({B, config_.chunk, kActionDims, kBinCentres});
+}
+
+torch::Tensor bin_centres() {
+  // Edges linspace(-1, 1, 256); centre i = (edge i + edge i+1) / 2.
+  const auto edges = torch::linspace(-1.0, 1.0, kBinCentres + 1, torch::kDouble);
+  return ((edges.slice(0, 0, kBinCentres) + edges.slice(0, 1, kBinCentres + 1)) / 2).to(torch::kFloat);
+}
+
+torch::Tensor decode_expectation(const torch::Tensor& logits) {
+  static const torch::Tensor centres = bin_centres();
+  return (torch::softmax(logits, -1) * centres).sum(-1);
+}
+
+torch::Tensor gaussian_bin_targets(const torch::Tensor& values, double sigma_bins) {
+  static const torch::Tensor centres = bin_centres();
+  const auto v = values.clamp(-1.0, 1.0).unsqueeze(-1);
+  if (sigma_bins <= 0) {
+    const auto nearest = (v - centres).abs().argmin(-1);
+    return torch::one_hot(nearest, kBinCentres).to(torch::kFloat);
+  }
+  const double sigma = sigma_bins * 2.0 / kBinCentres;
+  auto w = torch::exp(-(v - centres).pow(2) / (2 * sigma * sigma));
+  return w / w.sum(-1, true);
+}
+
+}  // namespace spacevla::tinyvla

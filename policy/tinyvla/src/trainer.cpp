@@ -1,0 +1,294 @@
+#include "spacevla/tinyvla/trainer.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "spacevla/tinyvla/tensors.hpp"
+
+namespace spacevla::tinyvla {
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+}  // namespace
+
+Trainer::Trainer(TinyVlaConfig config, LoadedDataset data, uint64_t seed)
+    : config_(config), data_(std::move(data)), rng_(seed), start_(std::chrono::steady_clock::now()) {
+  torch::manual_seed(seed);
+  // Vocabulary and proprioception statistics from the train split only.
+  std::vector<double> sum(kProprioDims, 0), sum2(kProprioDims, 0);
+  std::size_t n = 0;
+  for (const auto& e : data_.episodes) {
+    if (!e.train) continue;
+    vocab_.add(e.instruction);
+    for (const Proprio& p : e.proprio) {
+      for (int i = 0; i < kProprioDims; ++i) {
+        sum[i] += p[i];
+        sum2[i] += double(p[i]) * p[i];
+      }
+      ++n;
+    }
+  }
+  for (int i = 0; i < kProprioDims; ++i) {
+    const double mean = sum[i] / double(std::max<std::size_t>(n, 1));
+    proprio_.mean[i] = static_cast<float>(mean);
+    proprio_.std[i] = static_cast<float>(std::sqrt(std::max(0.0, sum2[i] / double(std::max<std::size_t>(n, 1)) - mean * mean)));
+  }
+  config_.vocab_size = vocab_.size();
+  normalizer_ = std::make_unique<policy::ActionNormalizer>(data_.statistics.at(data_.unnorm_key).action);
+  net_ = TinyVlaNet(config_);
+  rebuild_index();
+}
+
+void Trainer::rebuild_index() {
+  train_index_.clear();
+  val_index_.clear();
+  normalized_labels_.resize(data_.episodes.size());
+  words_.resize(data_.episodes.size());
+  for (std::size_t e = 0; e < data_.episodes.size(); ++e) {
+    const auto& ep = data_.episodes[e];
+    if (normalized_labels_[e].size() != ep.labels.size()) {
+      normalized_labels_[e].clear();
+      for (const auto& a : ep.labels) normalized_labels_[e].push_back(normalizer_->normalize(a));
+      words_[e] = vocab_.encode(ep.instruction);
+    }
+    for (std::size_t t = 0; t < ep.images.size(); ++t)
+      (ep.train ? train_index_ : val_index_).push_back({static_cast<int>(e), static_cast<int>(t)});
+  }
+}
+
+void Trainer::add_episode(EpisodeFrames episode) {
+  if (episode.images.empty()) return;
+  episode.train = true;
+  data_.episodes.push_back(std::move(episode));
+  rebuild_index();
+}
+
+void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8,
+                         torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets) {
+  const int64_t B = static_cast<int64_t>(batch.size());
+  const int S = config_.image_size, K = config_.chunk;
+  images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
+  proprio = torch::empty({B, kProprioDims}, torch::kFloat);
+  words = torch::empty({B, static_cast<int64_t>(InstructionVocab::kMaxWords)}, torch::kInt64);
+  targets = torch::empty({B, K, kActionDims}, torch::kFloat);
+  auto p_acc = proprio.accessor<float, 2>();
+  auto w_acc = words.accessor<int64_t, 2>();
+  auto t_acc = targets.accessor<float, 3>();
+  for (int64_t b = 0; b < B; ++b) {
+    const auto& ep = data_.episodes[static_cast<std::size_t>(batch[b].episode)];
+    const int t = batch[b].step;
+    int dx = 0, dy = 0;
+    if (augment && shift_px_ > 0) {
+      std::uniform_int_distribution<int> s(-shift_px_, shift_px_);
+      dx = s(rng_);
+      dy = s(rng_);
+    }
+    put_image(ep.images[static_cast<std::size_t>(t)], b, images_u8, dx, dy);
+    const Proprio p = proprio_.apply(ep.proprio[static_cast<std::size_t>(t)]);
+    for (int i = 0; i < kProprioDims; ++i) p_acc[b][i] = p[i];
+    const auto& w = words_[static_cast<std::size_t>(batch[b].episode)];
+    for (std::size_t i = 0; i < w.size(); ++i) w_acc[b][static_cast<int64_t>(i)] = w[i];
+    const auto& labels = normalized_labels_[static_cast<std::size_t>(batch[b].episode)];
+    for (int k = 0; k < K; ++k) {
+      // Past the episode's end the last label repeats (the expert's final "hold, open" step).
+      const auto& a = labels[std::min<std::size_t>(static_cast<std::size_t>(t + k), labels.size() - 1)];
+      for (int d = 0; d < kActionDims; ++d) t_acc[b][k][d] = static_cast<float>(a[static_cast<std::size_t>(d)]);
+    }
+  }
+}
+
+torch::Tensor Trainer::loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const {
+  const auto soft = gaussian_bin_targets(targets, sigma_bins);
+  return -(soft * torch::log_softmax(logits, -1)).sum(-1).mean();
+}
+
+void Trainer::train(const TrainOptions& options, const std::function<void(EpochRecord&)>& on_epoch,
+                    const std::function<void(const TrainProgress&)>& on_progress) {
+  shift_px_ = options.shift_px;
+  val_stride_ = options.val_stride;
+  sigma_bins_ = options.sigma_bins;
+  if (!optimizer_)
+    optimizer_ = std::make_unique<torch::optim::AdamW>(
+        net_->parameters(), torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
+  const auto call_start = std::chrono::steady_clock::now();
+  const long steps_per_epoch = static_cast<long>((train_index_.size() + options.batch - 1) / options.batch);
+  long planned = steps_per_epoch * options.epochs;
+  long step = 0;
+  std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
+  for (int epoch = 0; epoch < options.epochs; ++epoch) {
+    net_->train();
+    std::vector<Index> order = train_index_;
+    std::shuffle(order.begin(), order.end(), rng_);
+    double loss_sum = 0;
+    long loss_n = 0;
+    const auto epoch_start = std::chrono::steady_clock::now();
+    std::size_t samples = 0;
+    bool out_of_time = false;
+    double lr = options.learning_rate;
+    for (std::size_t i = 0; i < order.size(); i += static_cast<std::size_t>(options.batch)) {
+      // After 30 steps the speed is known: plan the cosine decay to end with the budget.
+      if (options.budget_minutes > 0 && step == 30) {
+        const double per_step = seconds_since(call_start) / 30.0;
+        planned = std::min(planned, static_cast<long>(options.budget_minutes * 60.0 / per_step));
+        planned = std::max(planned, step + 1);
+      }
+      const double progress = std::min(1.0, double(step) / double(std::max(planned, 1L)));
+      lr = options.final_learning_rate +
+           0.5 * (options.learning_rate - options.final_learning_rate) * (1 + std::cos(kPi * progress));
+      for (auto& group : optimizer_->param_groups())
+        static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+      std::vector<Index> batch(order.begin() + static_cast<long>(i),
+                               order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
+      torch::Tensor images_u8, proprio, words, targets;
+      fill_batch(batch, true, images_u8, proprio, words, targets);
+      auto images = to_float_image(images_u8);
+      const int64_t B = images.size(0);
+      std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
+      for (int64_t b = 0; b < B; ++b) {
+        gain[static_cast<std::size_t>(b)] = 1.0f + static_cast<float>(options.contrast) * unit(rng_);
+        bias[static_cast<std::size_t>(b)] = static_cast<float>(options.brightness) * unit(rng_);
+      }
+      auto g = torch::from_blob(gain.data(), {B, 1, 1, 1}).clone();
+      auto bi = torch::from_blob(bias.data(), {B, 1, 1, 1}).clone();
+      images = ((images - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
+      auto loss = loss_of(net_->forward(images, proprio, words), targets, options.sigma_bins);
+      optimizer_->zero_grad();
+      loss.backward();
+      optimizer_->step();
+      loss_sum += loss.item<double>();
+      ++loss_n;
+      ++step;
+      samples += static_cast<std::size_t>(B);
+      if (on_progress && (step % 10 == 0)) {
+        TrainProgress pr;
+        pr.epoch = epoch + 1;
+        pr.epochs = options.epochs;
+        pr.step = step;
+        pr.steps = planned;
+        pr.loss = loss_sum / double(loss_n);
+        pr.samples_per_s = double(samples) / std::max(1e-9, seconds_since(epoch_start));
+        const double per_step = seconds_since(call_start) / double(step);
+        pr.eta_s = per_step * double(std::max(0L, planned - step));
+        on_progress(pr);
+      }
+      if (step >= planned) {
+        out_of_time = true;
+        break;
+      }
+    }
+    EpochRecord record = validate();
+    record.epoch = static_cast<int>(history_.size()) + 1;
+    record.round = round_;
+    record.train_loss = loss_sum / double(std::max(1L, loss_n));
+    record.samples_per_s = double(samples) / std::max(1e-9, seconds_since(epoch_start));
+    record.elapsed_s = seconds_since(start_);
+    record.learning_rate = lr;
+    record.train_frames = train_index_.size();
+    record.last_of_call = out_of_time || epoch + 1 == options.epochs;
+    if (on_epoch) on_epoch(record);
+    history_.push_back(record);
+    if (out_of_time) break;
+  }
+}
+
+EpochRecord Trainer::validate() {
+  EpochRecord r;
+  net_->eval();
+  torch::NoGradGuard no_grad;
+  enum Kind { kPlain, kGraspEvent, kPlaceEvent };
+  struct Item {
+    Index index;
+    Kind kind;
+  };
+  std::vector<Item> items;
+  for (std::size_t i = 0; i < val_index_.size(); i += static_cast<std::size_t>(std::max(1, val_stride_)))
+    items.push_back({val_index_[i], kPlain});
+  // The event steps of each val episode: the first label that closes the gripper, the first later one
+  // that opens it.
+  for (std::size_t e = 0; e < data_.episodes.size(); ++e) {
+    const auto& ep = data_.episodes[e];
+    if (ep.train) continue;
+    int grasp = -1, place = -1;
+    for (std::size_t t = 0; t < ep.labels.size(); ++t) {
+      const double g = ep.labels[t][policy::kGripper];
+      if (grasp < 0 && g < 0.5) grasp = static_cast<int>(t);
+      if (grasp >= 0 && place < 0 && g > 0.5) place = static_cast<int>(t);
+    }
+    if (grasp >= 0) items.push_back({{static_cast<int>(e), grasp}, kGraspEvent});
+    if (place >= 0) items.push_back({{static_cast<int>(e), place}, kPlaceEvent});
+  }
+  double loss_sum = 0, sum[3] = {0, 0, 0};
+  long loss_n = 0, count[3] = {0, 0, 0};
+  const std::size_t B = 128;
+  for (std::size_t i = 0; i < items.size(); i += B) {
+    std::vector<Index> batch;
+    std::vector<int64_t> plain;
+    for (std::size_t j = i; j < std::min(items.size(), i + B); ++j) {
+      if (items[j].kind == kPlain) plain.push_back(static_cast<int64_t>(batch.size()));
+      batch.push_back(items[j].index);
+    }
+    torch::Tensor images_u8, proprio, words, targets;
+    fill_batch(batch, false, images_u8, proprio, words, targets);
+    auto logits = net_->forward(to_float_image(images_u8), proprio, words);
+    const torch::Tensor decoded = decode_expectation(logits);  // (b, K, 7) normalised
+    auto pa = decoded.accessor<float, 3>();
+    for (std::size_t j = 0; j < batch.size(); ++j) {
+      const auto& ep = data_.episodes[static_cast<std::size_t>(batch[j].episode)];
+      policy::Action n{};
+      for (int d = 0; d < kActionDims; ++d) n[static_cast<std::size_t>(d)] = pa[static_cast<int64_t>(j)][0][d];
+      const policy::Action a = normalizer_->unnormalize(n);
+      const policy::Action& ref = ep.labels[static_cast<std::size_t>(batch[j].step)];
+      const double e_cm =
+          100.0 * std::sqrt(std::pow(a[0] - ref[0], 2) + std::pow(a[1] - ref[1], 2) + std::pow(a[2] - ref[2], 2));
+      const int kind = items[i + j].kind;
+      sum[kind] += e_cm;
+      ++count[kind];
+    }
+    if (!plain.empty()) {
+      auto sel = torch::tensor(plain);
+      loss_sum += loss_of(logits.index_select(0, sel), targets.index_select(0, sel), sigma_bins_).item<double>() *
+                  double(plain.size());
+      loss_n += static_cast<long>(plain.size());
+    }
+  }
+  r.val_loss = loss_n ? loss_sum / double(loss_n) : 0;
+  r.translation_error_cm = count[kPlain] ? sum[kPlain] / double(count[kPlain]) : 0;
+  r.grasp_error_cm = count[kGraspEvent] ? sum[kGraspEvent] / double(count[kGraspEvent]) : 0;
+  r.place_error_cm = count[kPlaceEvent] ? sum[kPlaceEvent] / double(count[kPlaceEvent]) : 0;
+  return r;
+}
+
+Checkpoint Trainer::checkpoint() const {
+  Checkpoint ck;
+  ck.config = config_;
+  ck.vocab = vocab_;
+  ck.proprio = proprio_;
+  ck.unnorm_key = data_.unnorm_key;
+  ck.statistics_json = data_.statistics_json;
+  for (const auto& e : data_.episodes)
+    if (e.train) {
+      ck.instruction = e.instruction;
+      break;
+    }
+  ck.net = net_;
+  return ck;
+}
+
+Checkpoint Trainer::snapshot() const {
+  Checkpoint ck = checkpoint();
+  ck.net = TinyVlaNet(config_);
+  {
+    torch::NoGradGuard no_grad;
+    auto src = net_->named_parameters();
+    for (auto& p : ck.net->named_parameters()) p.value().copy_(src[p.key()]);
+    auto srcb = net_->named_buffers();
+    for (auto& b : ck.net->named_buffers()) b.value().copy_(srcb[b.key()]);
+  }
+  ck.net->eval();
+  return ck;
+}
+
+}  // namespace spacevla::tinyvla
