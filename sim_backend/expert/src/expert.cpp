@@ -137,6 +137,8 @@ void ScriptedExpert::reset() {
   have_R_grasp_ = false;
   gripper_ = 1.0;
   lifted_steps_ = 0;
+  untouched_steps_ = 0;
+  recoveries_ = 0;
 }
 
 void ScriptedExpert::enter(ExpertPhase p) {
@@ -164,6 +166,27 @@ bool ScriptedExpert::object_touches_table(const mjData* d) const {
       return true;
   }
   return false;
+}
+
+bool ScriptedExpert::robot_touches_object(const mjData* d) const {
+  for (int i = 0; i < d->ncon; ++i) {
+    const int b1 = m_->geom_bodyid[d->contact[i].geom1], b2 = m_->geom_bodyid[d->contact[i].geom2];
+    const int other = b1 == idx_.object_body ? b2 : b2 == idx_.object_body ? b1 : -1;
+    if (other > 0 && other != idx_.table_body) return true;  // body 0 is the world (floor)
+  }
+  return false;
+}
+
+std::array<bool, 2> ScriptedExpert::pad_contacts(const mjData* d) const {
+  std::array<bool, 2> touch{false, false};
+  for (int i = 0; i < d->ncon; ++i) {
+    const int g1 = d->contact[i].geom1, g2 = d->contact[i].geom2;
+    const bool object1 = m_->geom_bodyid[g1] == idx_.object_body, object2 = m_->geom_bodyid[g2] == idx_.object_body;
+    if (object1 == object2) continue;
+    const int other = object1 ? g2 : g1;
+    for (int pad = 0; pad < 2; ++pad) touch[pad] = touch[pad] || other == idx_.robot.pad_geom[pad];
+  }
+  return touch;
 }
 
 Matrix3d ScriptedExpert::grasp_rotation(const Isometry3d& T_world_grasp) const {
@@ -370,6 +393,7 @@ double ScriptedExpert::carry_yaw(const mjData* d, const Vector3d& p_tcp, double 
 }
 
 Action ScriptedExpert::act(const mjData* d) {
+  if (cfg_.plan_from_measured) return act_measured(d);
   const Isometry3d T_meas = site_pose(d, idx_.robot.tcp_site);
   if (!started_) {
     if (!rehearsal_ && cfg_.rehearse_side_grasps &&
@@ -562,6 +586,351 @@ Action ScriptedExpert::act(const mjData* d) {
       break;
     case ExpertPhase::kDone:
       break;
+  }
+  a[6] = gripper_;
+  ++steps_;
+  return a;
+}
+
+namespace {
+
+double distance_to_segment(const Vector3d& p, const Vector3d& a, const Vector3d& b) {
+  const Vector3d ab = b - a;
+  const double l2 = ab.squaredNorm();
+  const double t = l2 > 0 ? std::clamp((p - a).dot(ab) / l2, 0.0, 1.0) : 0.0;
+  return (a + t * ab - p).norm();
+}
+
+double angle_between(const Matrix3d& R_a, const Matrix3d& R_b) {
+  return Eigen::AngleAxisd(R_a * R_b.transpose()).angle();
+}
+
+}  // namespace
+
+void ScriptedExpert::recover(const mjData* d) {
+  ++recoveries_;
+  gripper_ = 1.0;
+  have_R_grasp_ = false;  // the grasp orientation is chosen anew (the object may have turned)
+  lifted_steps_ = 0;
+  untouched_steps_ = 0;
+  // A side grasp's tilt direction was rehearsed from the episode's start: rehearse it from here.
+  if (!rehearsal_ && cfg_.rehearse_side_grasps &&
+      std::abs((object_pose(d) * grasp_.T_object_grasp).linear()(2, 2)) < kSideToolZ)
+    plan_side_tilt(d);
+  enter(ExpertPhase::kRise);
+}
+
+Action ScriptedExpert::act_measured(const mjData* d) {
+  const Isometry3d T_meas = site_pose(d, idx_.robot.tcp_site);
+  if (!started_) {
+    if (!rehearsal_ && cfg_.rehearse_side_grasps &&
+        std::abs((object_pose(d) * grasp_.T_object_grasp).linear()(2, 2)) < kSideToolZ)
+      plan_side_tilt(d);
+    // Where the object frame rests standing on the table (not where it is now: the expert may take
+    // over with the object held or knocked about).
+    rest_z_ = kTableTopZ - object_bottom_z_;
+    started_ = true;
+  }
+  T_world_tcpCmd_ = T_meas;  // every step is planned from where the robot IS
+  const Vector3d p_meas = T_meas.translation();
+  const Matrix3d R_meas = T_meas.linear();
+  const std::array<bool, 2> pads = pad_contacts(d);
+  const bool holding = pads[0] && pads[1];
+  untouched_steps_ = pads[0] || pads[1] ? 0 : untouched_steps_ + 1;
+  const double opening = gripper_opening(d, idx_.robot);
+
+  const Isometry3d T_world_object = object_pose(d);
+  const bool held_up = holding && T_world_object.translation().z() - rest_z_ >= cfg_.min_lifted_m;
+  lifted_steps_ = held_up ? lifted_steps_ + 1 : 0;
+  const Isometry3d T_world_grasp = T_world_object * grasp_.T_object_grasp;
+  const Vector3d approach = T_world_grasp.linear().col(2);
+  const bool side = std::abs(approach.z()) < kSideToolZ;
+  const Vector3d p_tcp_grasp = T_world_grasp.translation() - grasp_.depth_m * approach;
+  const Vector3d p_pre = side ? Vector3d(p_tcp_grasp + cfg_.pregrasp_side_m * (approach + Vector3d::UnitZ()))
+                              : Vector3d(p_tcp_grasp + cfg_.pregrasp_m * approach);
+  const double z_safe = T_world_object.translation().z() + object_top_z_ +
+                        (side ? cfg_.side_clearance_m : cfg_.clearance_m);
+  const Vector3d p_transit(p_pre.x(), p_pre.y(), std::max(z_safe, p_pre.z()));
+  const bool lost = untouched_steps_ >= cfg_.lost_steps ||
+                    (T_world_grasp.translation() - p_meas).norm() > cfg_.lost_m;
+  const bool on_table = object_touches_table(d);
+  // Off the table and hanging on the gripper (wedged between a finger and a pad, or picked up by
+  // whoever drove before): whatever the phase says, the object is carried.
+  const bool attached = !on_table && robot_touches_object(d) &&
+                        T_world_object.translation().z() - rest_z_ > cfg_.attached_lift_m;
+  const bool before_close = phase_ == ExpertPhase::kRise || phase_ == ExpertPhase::kTransit ||
+                            phase_ == ExpertPhase::kTurn || phase_ == ExpertPhase::kPregrasp ||
+                            phase_ == ExpertPhase::kApproach;
+  if (before_close && attached) {  // put it down where it belongs, then see (done)
+    R_carry_ = R_meas;
+    enter(ExpertPhase::kLower);
+  }
+
+  Action a{0, 0, 0, 0, 0, 0, gripper_};
+  auto at = [&](const Vector3d& p, const Matrix3d& R, double tol_m, double tol_rad) {
+    return (p - p_meas).norm() <= tol_m && angle_between(R, R_meas) <= tol_rad;
+  };
+  auto reached = [&](const Vector3d& p, const Matrix3d& R) {
+    return at(p, R, cfg_.measured_reached_m, cfg_.measured_reached_rad);
+  };
+  auto move = [&](const Vector3d& p, const Matrix3d& R, double step) { move_towards(p, R, step, a); };
+  // Turns about the world z axis (top-down transit, side grasps' turn, the carry), which can reach
+  // 180 deg: from a measured pose that is a little tilted (noise, another actor), the geodesic to a
+  // goal nearly 180 deg away has an ill-conditioned axis, far from vertical, and a step along it
+  // tilts the tool (seed 1016 under DART noise: the wrist tilted up and folded). Step towards the
+  // goal turned back about world z to one step's turn from here, so the axis stays near vertical.
+  auto yaw_step_goal = [&](const Matrix3d& R_goal) {
+    const Matrix3d R_rel = R_goal * R_meas.transpose();
+    const double yaw = std::atan2(R_rel(1, 0), R_rel(0, 0));
+    const double step = std::clamp(yaw, -cfg_.max_rot_rad, cfg_.max_rot_rad);
+    return Matrix3d(Eigen::AngleAxisd(step - yaw, Vector3d::UnitZ()).toRotationMatrix() * R_goal);
+  };
+  // Where the object's footprint centre is (see the default mode's carry), for carry and lower.
+  auto carry_goal_xy = [&]() {
+    const bool upright = T_world_object.linear()(2, 2) > std::cos(kPi / 4);
+    const Vector3d p_foot = upright ? Vector3d(T_world_object * Vector3d(p_object_centre_.x(), p_object_centre_.y(), 0.0))
+                                    : object_centre_world(d);
+    const Vector3d offset = p_foot - p_meas;
+    return Vector3d(p_world_place_.x() - offset.x(), p_world_place_.y() - offset.y(), 0.0);
+  };
+
+  // Phases that complete in this state hand over to the next within the same act(); the action is
+  // the first unfinished phase's. Bounded: a state cannot complete every phase.
+  bool acted = false;
+  for (int transitions = 0; !acted && transitions < 16; ++transitions) {
+    switch (phase_) {
+      case ExpertPhase::kRise:
+        gripper_ = 1.0;
+        if (p_meas.z() >= z_safe - cfg_.measured_reached_m) {
+          enter(ExpertPhase::kTransit);
+          break;
+        }
+        move(Vector3d(p_meas.x(), p_meas.y(), z_safe), R_meas, cfg_.max_step_m);
+        acted = true;
+        break;
+      case ExpertPhase::kTransit:
+      case ExpertPhase::kTurn: {
+        gripper_ = 1.0;
+        if (p_meas.z() < z_safe - cfg_.below_transit_m) {  // pushed down: up first
+          enter(ExpertPhase::kRise);
+          break;
+        }
+        const Matrix3d R = grasp_rotation(T_world_grasp);
+        R_grasp_ = R;
+        have_R_grasp_ = true;
+        Matrix3d R_goal = R;
+        ExpertPhase next = ExpertPhase::kPregrasp;
+        if (phase_ == ExpertPhase::kTransit && std::abs(R.col(2).z()) < kSideToolZ) {
+          // Side grasp: the tilt first (as in the default mode), then phase turn.
+          const double radial = std::atan2(p_meas.y(), p_meas.x());
+          const double target = std::atan2(R(1, 2), R(0, 2));
+          const double delta = std::remainder(target - (radial + cfg_.side_tilt_rad), 2 * kPi);
+          R_goal = Eigen::AngleAxisd(-delta, Vector3d::UnitZ()).toRotationMatrix() * R;
+          next = ExpertPhase::kTurn;
+        }
+        if (reached(p_transit, R_goal)) {
+          enter(next);
+          break;
+        }
+        // The side tilt is no turn about z; the top-down transit and the turn are.
+        move(p_transit, next == ExpertPhase::kTurn ? R_goal : yaw_step_goal(R_goal), cfg_.max_step_m);
+        acted = true;
+        break;
+      }
+      case ExpertPhase::kPregrasp: {
+        gripper_ = 1.0;
+        R_grasp_ = grasp_rotation(T_world_grasp);
+        have_R_grasp_ = true;
+        const double off = std::min(distance_to_segment(p_meas, p_transit, p_pre),
+                                    distance_to_segment(p_meas, p_pre, p_tcp_grasp));
+        if (off > cfg_.pregrasp_off_path_m) {  // far from the way in: start over from above
+          enter(ExpertPhase::kRise);
+          break;
+        }
+        const bool open = opening >= cfg_.open_enough;
+        if (!open && (p_meas - p_tcp_grasp).norm() < cfg_.open_wait_m) {  // near the part: open first
+          a = Action{0, 0, 0, 0, 0, 0, gripper_};
+          acted = true;
+          break;
+        }
+        if (open && reached(p_pre, R_grasp_)) {
+          enter(ExpertPhase::kApproach);
+          break;
+        }
+        move(p_pre, R_grasp_, cfg_.max_step_m);
+        acted = true;
+        break;
+      }
+      case ExpertPhase::kApproach: {
+        gripper_ = 1.0;
+        R_grasp_ = grasp_rotation(T_world_grasp);
+        have_R_grasp_ = true;
+        if (distance_to_segment(p_meas, p_pre, p_tcp_grasp) > cfg_.off_path_m ||
+            angle_between(R_grasp_, R_meas) > cfg_.off_path_rad) {  // pushed off the way in
+          enter(ExpertPhase::kPregrasp);
+          break;
+        }
+        if (opening < cfg_.open_enough) {  // closed (by someone else): open in place first
+          a = Action{0, 0, 0, 0, 0, 0, gripper_};
+          acted = true;
+          break;
+        }
+        if (at(p_tcp_grasp, R_grasp_, cfg_.measured_grasp_m, cfg_.measured_grasp_rad) &&
+            ++phase_steps_ > cfg_.settle_steps) {
+          p_goal_ = p_tcp_grasp;
+          R_hold_ = R_grasp_;
+          enter(ExpertPhase::kClose);
+          break;
+        }
+        const double dist = (p_tcp_grasp - p_meas).norm();
+        move(p_tcp_grasp, R_grasp_, dist < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
+        acted = true;
+        break;
+      }
+      case ExpertPhase::kClose:
+        if (phase_steps_ >= cfg_.close_steps && holding) {
+          p_goal_ = p_meas + Vector3d(0, 0, cfg_.lift_m);
+          R_hold_ = R_meas;
+          enter(ExpertPhase::kLift);
+          break;
+        }
+        if (phase_steps_ >= cfg_.max_close_steps && (pads[0] || pads[1]) && !on_table) {
+          // One pad and a finger hold it off the table (a grasp knocked askew): lift it as it is
+          // (if it falls, lift / carry notice).
+          p_goal_ = p_meas + Vector3d(0, 0, cfg_.lift_m);
+          R_hold_ = R_meas;
+          enter(ExpertPhase::kLift);
+          break;
+        }
+        if (phase_steps_ >= cfg_.max_close_steps || (phase_steps_ >= cfg_.close_steps && !pads[0] && !pads[1])) {
+          // Closed on nothing (or not both pads on the part for long): open, back out, try again.
+          gripper_ = 1.0;
+          enter(ExpertPhase::kPregrasp);
+          break;
+        }
+        gripper_ = 0.0;
+        ++phase_steps_;
+        move(p_goal_, R_hold_, cfg_.slow_step_m);  // hold the grasp pose
+        acted = true;
+        break;
+      case ExpertPhase::kLift:
+        if (lost) {
+          recover(d);
+          break;
+        }
+        gripper_ = 0.0;
+        if (reached(p_goal_, R_hold_)) {
+          // The carry's turn, as in the default mode (from the measured state).
+          const Vector3d c = object_centre_world(d);
+          const double lever = (c - p_meas).head<2>().norm();
+          double psi = 0;
+          if (side || lever > cfg_.long_lever_m)
+            psi = std::remainder(std::atan2(p_world_place_.y(), p_world_place_.x()) - std::atan2(c.y(), c.x()),
+                                 2 * kPi);
+          if (!side) psi = carry_yaw(d, p_meas, psi);
+          R_carry_ = Eigen::AngleAxisd(psi, Vector3d::UnitZ()).toRotationMatrix() * R_hold_;
+          z_carry_ = p_goal_.z();
+          enter(ExpertPhase::kCarry);
+          break;
+        }
+        move(p_goal_, R_hold_, 0.5 * cfg_.max_step_m);
+        acted = true;
+        break;
+      case ExpertPhase::kCarry: {
+        if (lost) {
+          recover(d);
+          break;
+        }
+        gripper_ = 0.0;
+        Vector3d goal = carry_goal_xy();
+        goal.z() = z_carry_;
+        const double dxy = (goal - p_meas).head<2>().norm();
+        if (reached(goal, R_carry_) &&
+            (lifted_steps_ >= cfg_.min_lifted_steps || ++phase_steps_ > cfg_.min_lifted_steps)) {
+          enter(ExpertPhase::kLower);
+          break;
+        }
+        move(goal, yaw_step_goal(R_carry_), dxy < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
+        acted = true;
+        break;
+      }
+      case ExpertPhase::kLower: {
+        if (lost && !on_table && !attached) {
+          recover(d);
+          break;
+        }
+        gripper_ = 0.0;
+        const double bottom_z = T_world_object.translation().z() + object_bottom_z_;
+        const double above = bottom_z - (kTableTopZ + cfg_.place_clearance_m);
+        Vector3d goal = carry_goal_xy();
+        const double off_point = (goal - p_meas).head<2>().norm();
+        if ((on_table || above <= 1e-3) && off_point > cfg_.place_retry_m) {
+          // Touched down off the point (pushed on the way down): up a little, over it, down again.
+          goal.z() = p_meas.z() + cfg_.slow_step_m;
+          move(goal, R_carry_, cfg_.slow_step_m);
+          acted = true;
+          break;
+        }
+        if (on_table || above <= 1e-3) {
+          p_goal_ = p_meas;
+          R_hold_ = R_meas;
+          enter(ExpertPhase::kRelease);
+          break;
+        }
+        // Near the table, put the footprint over the point before going on down (noise or another
+        // actor may have pushed it off; once it touches down it stays where it landed).
+        const bool over_point = (goal - p_meas).head<2>().norm() <= cfg_.measured_reached_m;
+        goal.z() = above > cfg_.place_align_m || over_point ? p_meas.z() - above : p_meas.z();
+        move(goal, R_carry_, above < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
+        acted = true;
+        break;
+      }
+      case ExpertPhase::kRelease:
+        gripper_ = 1.0;
+        if ((phase_steps_ >= cfg_.open_steps && !pads[0] && !pads[1]) || phase_steps_ >= cfg_.open_steps + 10) {
+          // Back out the way the gripper came (from the pose it released at).
+          p_goal_ = side ? Vector3d(p_goal_ + cfg_.pregrasp_side_m * (Vector3d::UnitZ() - R_hold_.col(2)))
+                         : Vector3d(p_goal_ - cfg_.retreat_m * R_hold_.col(2));
+          enter(ExpertPhase::kRetreat);
+          break;
+        }
+        ++phase_steps_;
+        move(p_goal_, R_hold_, cfg_.slow_step_m);
+        acted = true;
+        break;
+      case ExpertPhase::kRetreat:
+        gripper_ = 1.0;
+        if (reached(p_goal_, R_hold_)) {
+          p_goal_ += Vector3d(0, 0, cfg_.retreat_up_m);
+          enter(ExpertPhase::kRetreatUp);
+          break;
+        }
+        move(p_goal_, R_hold_, 0.5 * cfg_.max_step_m);
+        acted = true;
+        break;
+      case ExpertPhase::kRetreatUp:
+        gripper_ = 1.0;
+        if (reached(p_goal_, R_hold_)) {
+          enter(ExpertPhase::kDone);
+          break;
+        }
+        move(p_goal_, R_hold_, cfg_.max_step_m);
+        acted = true;
+        break;
+      case ExpertPhase::kDone: {
+        // Not resting at the place point (released elsewhere, knocked over, carried off): again.
+        const bool upright = T_world_object.linear()(2, 2) > std::cos(kPi / 4);
+        const Vector3d p_foot = T_world_object * Vector3d(p_object_centre_.x(), p_object_centre_.y(), 0.0);
+        if (on_table && upright && (p_foot - p_world_place_).head<2>().norm() > cfg_.misplaced_m) {
+          recover(d);
+          break;
+        }
+        gripper_ = 1.0;
+        a = Action{0, 0, 0, 0, 0, 0, gripper_};
+        acted = true;
+        break;
+      }
+    }
   }
   a[6] = gripper_;
   ++steps_;

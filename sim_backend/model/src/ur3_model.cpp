@@ -126,6 +126,12 @@ void Ur3Model::step(int n) {
 Eigen::Isometry3d Ur3Model::flange_pose() const { return site_pose(data_.get(), idx_.flange_site); }
 Eigen::Isometry3d Ur3Model::tcp_pose() const { return site_pose(data_.get(), idx_.tcp_site); }
 
+double gripper_opening(const mjData* d, const Ur3Indices& idx) {
+  const double pad_distance =
+      (geom_pose(d, idx.pad_geom[0]).translation() - geom_pose(d, idx.pad_geom[1]).translation()).norm();
+  return std::clamp((pad_distance - 2.0 * kPadHalfThickness) / kGripperMaxWidth, 0.0, 1.0);
+}
+
 double Ur3Model::pad_gap() const {
   const Eigen::Isometry3d l = geom_pose(data_.get(), idx_.pad_geom[0]);
   const Eigen::Isometry3d r = geom_pose(data_.get(), idx_.pad_geom[1]);

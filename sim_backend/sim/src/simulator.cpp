@@ -236,9 +236,7 @@ void Simulator::observe() {
   // Robot state.
   for (int j = 0; j < 6; ++j) obs.joint_positions_rad[j] = d->qpos[indices_.robot.arm_qpos[j]];
   obs.T_world_tcp = site_pose(d, indices_.robot.tcp_site);
-  const double pad_distance = (geom_pose(d, indices_.robot.pad_geom[0]).translation() -
-                               geom_pose(d, indices_.robot.pad_geom[1]).translation()).norm();
-  obs.gripper_opening = std::clamp((pad_distance - 2.0 * kPadHalfThickness) / kGripperMaxWidth, 0.0, 1.0);
+  obs.gripper_opening = gripper_opening(d, indices_.robot);
 
   // The frame and the camera it was taken with.
   RenderCamera camera = RenderCamera::model_camera(indices_.front_camera);

@@ -71,6 +71,51 @@
 // measured pose (before any contact, phases rise .. pregrasp, already beyond resync_free_m /
 // resync_free_rad, since the servos track within ~2 mm there). So call act() exactly once per control
 // step and execute what it returns.
+//
+// Planning from the measured state (ExpertConfig::plan_from_measured, off by default): for DAgger
+// (the learned policy drives, the expert only LABELS the states it visits), DART (the expert's action
+// plus noise is executed) and hand-over (the expert takes over from whatever state another actor left).
+// A mode of the same phase machine rather than a second expert, so that both share the grasp
+// geometry, the carry planning and the side-grasp rehearsal; off by default because the default
+// mode's actions (the recorded datasets, collect's byte-identical resume, the 98.5 % success figure)
+// must not change: act() then runs the code path above unchanged. With it on, every act():
+//   * plans from the MEASURED tcp (mjData), never from its own past commands (T_world_tcpCmd() is the
+//     measured pose the step was planned from);
+//   * completes a phase when the measured state is at its goal (within measured_reached_m /
+//     measured_reached_rad, measured_grasp_m / measured_grasp_rad at the grasp), not when its own
+//     action would get there: an action may not be executed. Several phases may complete in one
+//     act(); the action is the first unfinished phase's step, so no step is a pause;
+//   * holds poses (close, release, the carry height) by steering towards the latched goal, since
+//     noise or another actor moves the tcp while it "holds";
+//   * re-derives the phase from the state where the state contradicts it:
+//       - before close the gripper is commanded open; near the grasp (approach, or pregrasp within
+//         open_wait_m of the grasp pose) it waits in place until the measured opening is >=
+//         open_enough, and approaches only then;
+//       - approach, tcp farther than off_path_m (or off_path_rad) from the pregrasp -> grasp segment
+//         (pushed off): back to pregrasp, which backs out along that segment;
+//       - pregrasp, tcp farther than pregrasp_off_path_m from both the descent to the pre-grasp and
+//         the approach segment; transit / turn, tcp more than below_transit_m below the transit
+//         height: back to rise (straight up, then transit), never diagonally through the object;
+//       - before close, the object off the table (attached_lift_m up) and touching the robot (wedged
+//         on a finger, or picked up by whoever drove before): lower it at the place point, release;
+//       - close: once close_steps have passed, lift if both pads touch the object, or, after
+//         max_close_steps, if one pad holds it off the table; else (the object not in the pads)
+//         open and go back to pregrasp;
+//       - lift / carry / lower: the object is lost when no pad has touched it for lost_steps steps or
+//         the grasp point is farther than lost_m from the tcp (dropped, knocked out, forced open):
+//         then open and re-plan the grasp from rise (side grasps rehearse again; recoveries() counts);
+//       - lower: within place_align_m of the table it descends only with the footprint centre over
+//         the place point (measured_reached_m), else it moves it there first; touching down more
+//         than place_retry_m off the point, it lifts a little and tries again instead of releasing;
+//       - release: retreat only once neither pad touches the object (or open_steps + 10 passed);
+//       - after the release: retreat as in the default mode, whatever the object does; done, with
+//         the object upright on the table but its footprint centre farther than misplaced_m from
+//         the place point (released elsewhere, pushed away): grasp it again from rise.
+//   It reads only mjData (tcp, pad geoms and contacts, object pose) and its own phase: no action,
+//   target or history of whoever drove the robot. The controller, when set, is only used as in the
+//   default mode, to preview that a step executes exactly (its state is the robot's joint command).
+//   Rehearsals of side grasps run in the same mode.
+//
 // Limits: each translation component <= max_step_m (0.04 m, under the controller's 0.05 clamp per
 // component), each RPY component <= max_rot_rad (0.15 rad, under its 0.25); per_component_limits
 // false: the translation norm and the rotation angle instead.
@@ -157,6 +202,27 @@ struct ExpertConfig {
   double base_keepout_m = 0.14;
   double carry_tcp_min_r_m = 0.15;
   double carry_tcp_max_r_m = 0.42;
+
+  // Planning from the measured state (see the header comment). The tolerances are those of measured
+  // poses (the servos track within ~2 mm; DART noise adds a few mm per step).
+  bool plan_from_measured = false;
+  double measured_reached_m = 0.005;
+  double measured_reached_rad = 0.06;
+  double measured_grasp_m = 0.004;     // the approach's goal
+  double measured_grasp_rad = 0.05;
+  double open_enough = 0.9;            // measured opening before approaching the grasp
+  double open_wait_m = 0.06;           // pregrasp: wait for the gripper to open within this of the grasp pose
+  double off_path_m = 0.015;           // approach -> pregrasp
+  double off_path_rad = 0.3;
+  double pregrasp_off_path_m = 0.03;   // pregrasp -> rise
+  double below_transit_m = 0.03;       // transit / turn -> rise
+  double lost_m = 0.06;                // lift .. lower: grasp point this far from the tcp
+  int lost_steps = 2;                  // lift .. lower: steps in a row without pad contact
+  int max_close_steps = 15;
+  double attached_lift_m = 0.02;       // before close: object this high off the table, on the gripper
+  double place_align_m = 0.02;         // lower: below this height above the table, over the point first
+  double place_retry_m = 0.01;         // lower: touched down this far off the point -> up and again
+  double misplaced_m = 0.025;          // done: footprint centre this far from the place point -> again
 };
 
 enum class ExpertPhase { kRise, kTransit, kTurn, kPregrasp, kApproach, kClose, kLift, kCarry, kLower, kRelease,
@@ -186,16 +252,23 @@ class ScriptedExpert {
   const char* phase_name() const { return expert_phase_name(phase_); }
   int step_index() const { return steps_; }
   const Eigen::Isometry3d& T_world_tcpCmd() const { return T_world_tcpCmd_; }
+  // plan_from_measured: how often the phase machine went back to re-grasp a lost object.
+  int recoveries() const { return recoveries_; }
 
   // Helpers on mjData, public for tests and the episode runner.
   Eigen::Isometry3d object_pose(const mjData* d) const;        // T_world_object
   Eigen::Vector3d object_centre_world(const mjData* d) const;  // object_center site
   bool object_touches_table(const mjData* d) const;
+  // Which pads touch the object (contacts in mjData): {left, right}.
+  std::array<bool, 2> pad_contacts(const mjData* d) const;
+  bool robot_touches_object(const mjData* d) const;  // any robot geom (pads, fingers, links)
 
  private:
   Eigen::Matrix3d grasp_rotation(const Eigen::Isometry3d& T_world_grasp) const;
   // One step of the commanded pose towards (p, R), translation capped at step_m; true when reached.
   bool move_towards(const Eigen::Vector3d& p_goal, const Eigen::Matrix3d& R_goal, double step_m, Action& a);
+  Action act_measured(const mjData* d);  // plan_from_measured
+  void recover(const mjData* d);         // plan_from_measured: the object was lost, grasp it again
   bool executable(const Action& a) const;  // by the controller's preview (true without a controller)
   void enter(ExpertPhase p);
   bool robot_touches_table(const mjData* d) const;
@@ -229,6 +302,11 @@ class ScriptedExpert {
   double gripper_ = 1.0;
   double rest_z_ = 0;     // object frame z at the first act()
   int lifted_steps_ = 0;  // consecutive steps with the object held >= min_lifted_m up
+  // plan_from_measured only:
+  Eigen::Matrix3d R_hold_ = Eigen::Matrix3d::Identity();  // latched orientation (close .. lift, release ..)
+  double z_carry_ = 0;    // carry height
+  int untouched_steps_ = 0;  // consecutive steps without pad-object contact
+  int recoveries_ = 0;
 };
 
 }  // namespace spacevla::sim_backend

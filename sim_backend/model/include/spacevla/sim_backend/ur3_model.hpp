@@ -114,6 +114,10 @@ struct Ur3Indices {
 Eigen::Isometry3d site_pose(const mjData* d, int site_id);
 // T_world_geom from geom_xpos / geom_xmat.
 Eigen::Isometry3d geom_pose(const mjData* d, int geom_id);
+// The gripper's measured opening in [0 closed, 1 open]: the pads' centre distance less their two
+// half-thicknesses, over kGripperMaxWidth, clamped (what SimObservation::gripper_opening reports and
+// the scripted expert reads).
+double gripper_opening(const mjData* d, const Ur3Indices& idx);
 
 // Owns a loaded model and one mjData, with the UR3's indices.
 class Ur3Model {

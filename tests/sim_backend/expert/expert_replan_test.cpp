@@ -1,0 +1,455 @@
+// The scripted expert acting from ANY state it is handed (ExpertConfig::plan_from_measured): what
+// DAgger relabelling and DART noise injection need (issue 8 section 3). Real MuJoCo episodes of the
+// Simulator's distribution (plan_episode, seeds kFirstSeed + i), judged by the Simulator's task
+// monitor (place success: the full task, grasp within the grasp anchor, object at rest within the
+// place anchor), each through a tiny local loop here: observe -> expert.act(mjData) -> what is
+// executed -> Simulator::step.
+//
+//   DART        execute the expert's action + N(0, sigma) (3 mm per translation component, 0.02 rad per
+//               rotation component, clipped to the controller's limits, gripper untouched);
+//   hand-over   another actor (a seeded noisy walk, ~1 cm per step, towards a point near the object,
+//               sometimes closing the gripper) drives for 15-30 steps, then a fresh expert takes over;
+//   relabel     (DAgger's shape) every step the expert labels the state; half the steps execute the
+//               label, the others the label + large noise (1 cm, 0.05 rad per component);
+//   drop        during the carry the gripper is forced open for 4 steps (the object falls); the expert
+//               keeps labelling and then drives again: it must grasp the object again and place it
+//               (judged by a task monitor started after the drop, since the Simulator's counts the
+//               drop as the end of the episode).
+//
+// ExpertReplan.* run a few seeds (the default run, label integration); ExpertReplanSlow.* the ~30
+// seed figures, default mode (plan_from_measured off, for comparison) and the new mode (label slow).
+// SPACEVLA_REPLAN_EPISODES=<n> overrides the slow tests' episode count.
+#include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/simulator.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "spacevla/sim_backend/cartesian_controller.hpp"
+#include "spacevla/sim_backend/tabletop.hpp"
+#include "spacevla/sim_backend/task_input.hpp"
+#include "spacevla/sim_backend/task_monitor.hpp"
+
+namespace sb = spacevla::sim_backend;
+using Eigen::Vector3d;
+
+namespace {
+
+constexpr int kMaxSteps = 300;  // the task rules' 30 s at 10 Hz
+constexpr uint64_t kFirstSeed = 1000;
+
+sb::Simulator& simulator() {
+  static sb::Simulator sim = [] {
+    sb::SimOptions options;
+    options.assets_dir = SPACEVLA_ASSETS_DIR;
+    return sb::Simulator(options);
+  }();
+  return sim;
+}
+
+// SPACEVLA_REPLAN_ONLY=<seed>: that seed alone (debugging).
+bool skip_seed(uint64_t seed) {
+  const char* only = std::getenv("SPACEVLA_REPLAN_ONLY");
+  return only && std::strtoull(only, nullptr, 10) != seed;
+}
+
+int slow_episode_count() {
+  const char* env = std::getenv("SPACEVLA_REPLAN_EPISODES");
+  return env && std::atoi(env) > 0 ? std::atoi(env) : 30;
+}
+
+sb::ExpertConfig expert_config(bool plan_from_measured) {
+  sb::ExpertConfig c;
+  c.plan_from_measured = plan_from_measured;
+  return c;
+}
+
+// An action with every pose component clipped to the controller's per-step limits.
+sb::Action clipped(sb::Action a, const sb::CartesianControllerConfig& limits) {
+  for (int i = 0; i < 3; ++i) a[i] = std::clamp(a[i], -limits.max_translation_m, limits.max_translation_m);
+  for (int i = 3; i < 6; ++i) a[i] = std::clamp(a[i], -limits.max_rotation_rad, limits.max_rotation_rad);
+  return a;
+}
+
+sb::Action with_noise(sb::Action a, std::mt19937_64& rng, double sigma_m, double sigma_rad,
+                      const sb::CartesianControllerConfig& limits) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int i = 0; i < 3; ++i) a[i] += sigma_m * n(rng);
+  for (int i = 3; i < 6; ++i) a[i] += sigma_rad * n(rng);
+  return clipped(a, limits);
+}
+
+// A label a policy may be trained on: finite, inside the expert's own limits (under the controller's
+// clamps), gripper exactly 0 or 1.
+bool label_ok(const sb::Action& a, const sb::ExpertConfig& c) {
+  for (double v : a)
+    if (!std::isfinite(v)) return false;
+  for (int i = 0; i < 3; ++i)
+    if (std::abs(a[i]) > c.max_step_m + 1e-12) return false;
+  for (int i = 3; i < 6; ++i)
+    if (std::abs(a[i]) > c.max_rot_rad + 1e-12) return false;
+  return a[6] == 0.0 || a[6] == 1.0;
+}
+
+struct Outcome {
+  sb::EpisodeInfo episode;
+  sb::TaskEvents events;
+  int steps = 0;
+  int labels = 0;
+  int bad_labels = 0;
+  int recoveries = 0;
+  std::string last_phase;
+};
+
+// What is executed at a step: `label` is the expert's action for this state, or null while another
+// actor drives (the expert is not asked then: it is handed the state only at the take-over).
+using Executor = std::function<sb::Action(int step, const sb::SimObservation& obs, const sb::Action* label)>;
+
+// SPACEVLA_REPLAN_TRACE=1: one line per step (debugging).
+void trace(const sb::Simulator& sim, int step, const sb::ScriptedExpert& expert, const sb::Action& l,
+           const sb::Action& x) {
+  const sb::SimObservation& obs = sim.observation();
+  const sb::TaskStepInput in = sb::task_step_input(sim.model(), sim.data(), sim.indices());
+  const Vector3d t = obs.T_world_tcp.translation(), o = obs.T_world_object.translation();
+  std::printf("  %3d %-10s label(%+.3f %+.3f %+.3f | %+.3f %+.3f %+.3f | %.0f) exec(%+.3f %+.3f %+.3f | %.0f) "
+              "tcp(%.3f %.3f %.3f) obj(%.3f %.3f %.3f) open %.2f pads %d%d prev re %d sp %d\n",
+              step, expert.phase_name(), l[0], l[1], l[2], l[3], l[4], l[5], l[6], x[0], x[1], x[2], x[6], t.x(), t.y(),
+              t.z(), o.x(), o.y(), o.z(), obs.gripper_opening, in.left_pad_contact, in.right_pad_contact,
+              sim.last_step().target_reanchored, sim.last_step().speed_limited);
+  const mjModel* m = sim.model();
+  const mjData* d = sim.data();
+  const Eigen::Matrix3d R = obs.T_world_tcp.linear();
+  std::printf("      tool z (%+.3f %+.3f %+.3f) y (%+.3f %+.3f %+.3f) exec rot (%+.3f %+.3f %+.3f)\n", R(0, 2), R(1, 2), R(2, 2),
+              R(0, 1), R(1, 1), R(2, 1), x[3], x[4], x[5]);
+  std::printf("      q");
+  for (double q : obs.joint_positions_rad) std::printf(" %+.3f", q);
+  std::printf("\n");
+  for (int i = 0; i < d->ncon; ++i) {
+    const char* n1 = mj_id2name(m, mjOBJ_GEOM, d->contact[i].geom1);
+    const char* n2 = mj_id2name(m, mjOBJ_GEOM, d->contact[i].geom2);
+    const int b1 = m->geom_bodyid[d->contact[i].geom1], b2 = m->geom_bodyid[d->contact[i].geom2];
+    if (b1 == sim.indices().object_body && b2 == sim.indices().table_body) continue;
+    if (b2 == sim.indices().object_body && b1 == sim.indices().table_body) continue;
+    std::printf("      contact %s / %s\n", n1 ? n1 : "?", n2 ? n2 : "?");
+  }
+}
+
+// The local loop: reset, then per step (until the Simulator's task monitor says done or kMaxSteps)
+// the expert labels the state from `expert_from` on, and `execute` says what the robot does.
+Outcome run_loop(uint64_t seed, bool plan_from_measured, int expert_from, const Executor& execute) {
+  sb::Simulator& sim = simulator();
+  sb::EpisodeConfig config;
+  config.seed = seed;
+  config.width = config.height = 16;
+  const sb::SimObservation* obs = &sim.reset(config);
+  const sb::ExpertConfig ecfg = expert_config(plan_from_measured);
+  sb::ScriptedExpert expert(sim.model(), sim.indices(), sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance),
+                            sim.episode().anchors.p_world_place, ecfg);
+  expert.set_controller(&sim.controller());
+  Outcome out;
+  out.episode = sim.episode();
+  for (int step = 0; step < kMaxSteps && !obs->events.done; ++step) {
+    sb::Action label{};
+    const bool expert_turn = step >= expert_from;
+    if (expert_turn) {
+      label = expert.act(sim.data());
+      ++out.labels;
+      out.bad_labels += !label_ok(label, ecfg);
+    }
+    const sb::Action executed = execute(step, *obs, expert_turn ? &label : nullptr);
+    if (std::getenv("SPACEVLA_REPLAN_TRACE")) trace(sim, step, expert, label, executed);
+    obs = &sim.step(executed);
+    ++out.steps;
+  }
+  out.events = obs->events;
+  out.recoveries = expert.recoveries();
+  out.last_phase = expert.phase_name();
+  return out;
+}
+
+struct Tally {
+  int n = 0, ok = 0, bad_labels = 0, labels = 0, recoveries = 0;
+  void add(const Outcome& o, bool success) {
+    ++n;
+    ok += success;
+    bad_labels += o.bad_labels;
+    labels += o.labels;
+    recoveries += o.recoveries;
+  }
+  double rate() const { return n ? static_cast<double>(ok) / n : 0; }
+};
+
+void print(const char* what, bool measured, uint64_t seed, const Outcome& o, bool success) {
+  std::printf("%-9s %-8s seed %4llu %-8s %-12s: %s place %.4f m, steps %3d, phase %-10s, recoveries %d\n", what,
+              measured ? "measured" : "default", static_cast<unsigned long long>(seed), o.episode.object.c_str(),
+              o.episode.affordance.c_str(), success ? "OK  " : "FAIL", o.events.place_distance_m, o.steps,
+              o.last_phase.c_str(), o.recoveries);
+}
+
+void summary(const char* what, bool measured, const Tally& t) {
+  std::printf("%s, %s mode: %d / %d = %.1f %% place success; labels %d (%d outside the limits); recoveries %d\n", what,
+              measured ? "plan_from_measured" : "default", t.ok, t.n, 100.0 * t.rate(), t.labels, t.bad_labels,
+              t.recoveries);
+}
+
+// --- DART ------------------------------------------------------------------------------------------
+constexpr double kDartSigma_m = 0.003;
+constexpr double kDartSigma_rad = 0.02;
+
+Tally dart(int n, bool measured) {
+  Tally t;
+  for (int i = 0; i < n; ++i) {
+    const uint64_t seed = kFirstSeed + i;
+    if (skip_seed(seed)) continue;
+    std::mt19937_64 rng(seed * 7919 + 1);
+    const sb::CartesianControllerConfig limits;
+    const Outcome o = run_loop(seed, measured, 0, [&](int, const sb::SimObservation&, const sb::Action* label) {
+      return with_noise(*label, rng, kDartSigma_m, kDartSigma_rad, limits);  // gripper untouched
+    });
+    t.add(o, o.events.place_success);
+    print("DART", measured, seed, o, o.events.place_success);
+  }
+  summary("DART (3 mm, 0.02 rad per component)", measured, t);
+  return t;
+}
+
+// --- hand-over -------------------------------------------------------------------------------------
+// Another actor first: 15-30 steps of a noisy walk (~1 cm per step) towards a seeded point 3-12 cm
+// above the object's top and up to 8 cm beside it, the tool turning at random (0.03 rad per
+// component), the gripper closed over a random part of the walk in half of the episodes (half of
+// those hand over with the gripper closed). Then the
+// expert, handed that state, finishes the task.
+Tally hand_over(int n, bool measured) {
+  Tally t;
+  for (int i = 0; i < n; ++i) {
+    const uint64_t seed = kFirstSeed + i;
+    if (skip_seed(seed)) continue;
+    std::mt19937_64 rng(seed * 104729 + 3);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const int walk_steps = 15 + static_cast<int>(rng() % 16);
+    const bool closes = u(rng) < 0.5;
+    // Closed over a random part of the walk, half of the time still closed at the take-over.
+    const int close_from = static_cast<int>(rng() % walk_steps);
+    const int close_to = u(rng) < 0.5 ? walk_steps : close_from + 3 + static_cast<int>(rng() % 12);
+    const Vector3d offset(0.16 * u(rng) - 0.08, 0.16 * u(rng) - 0.08, 0.03 + 0.09 * u(rng));
+    const sb::CartesianControllerConfig limits;
+    const Outcome o = run_loop(seed, measured, walk_steps, [&](int step, const sb::SimObservation& obs, const sb::Action* label) {
+      if (label) return *label;
+      // The object's top: its frame origin is at the bottom, its centre site at half its height.
+      const mjData* d = simulator().data();
+      const int c = simulator().indices().object_center_site;
+      const double top_z = 2 * d->site_xpos[3 * c + 2] - obs.T_world_object.translation().z();
+      const Vector3d goal(obs.T_world_object.translation().x() + offset.x(),
+                          obs.T_world_object.translation().y() + offset.y(), top_z + offset.z());
+      Vector3d toward = goal - obs.T_world_tcp.translation();
+      if (toward.norm() > 0.007) toward *= 0.007 / toward.norm();
+      sb::Action a{toward.x(), toward.y(), toward.z(), 0, 0, 0, 1};
+      a = with_noise(a, rng, 0.004, 0.03, limits);
+      a[6] = closes && step >= close_from && step < close_to ? 0.0 : 1.0;
+      return a;
+    });
+    t.add(o, o.events.place_success);
+    print("hand-over", measured, seed, o, o.events.place_success);
+  }
+  summary("hand-over after 15-30 steps of another actor", measured, t);
+  return t;
+}
+
+// --- relabel (DAgger) ------------------------------------------------------------------------------
+Tally relabel(int n, bool measured) {
+  Tally t;
+  for (int i = 0; i < n; ++i) {
+    const uint64_t seed = kFirstSeed + i;
+    if (skip_seed(seed)) continue;
+    std::mt19937_64 rng(seed * 15485863 + 5);
+    std::bernoulli_distribution expert_executes(0.5);
+    const sb::CartesianControllerConfig limits;
+    const Outcome o = run_loop(seed, measured, 0, [&](int, const sb::SimObservation&, const sb::Action* label) {
+      return expert_executes(rng) ? *label : with_noise(*label, rng, 0.01, 0.05, limits);
+    });
+    t.add(o, o.events.place_success);
+    print("relabel", measured, seed, o, o.events.place_success);
+  }
+  summary("relabel: half the steps the label + noise (1 cm, 0.05 rad per component)", measured, t);
+  return t;
+}
+
+// --- drop recovery ---------------------------------------------------------------------------------
+struct DropOutcome {
+  bool dropped = false;     // the object was carried and fell when the gripper was forced open
+  bool regrasped = false;   // the expert went back for it (a recovery)
+  bool success = false;     // then placed it: place success by a task monitor started after the drop
+  Outcome o;
+};
+
+constexpr int kForcedOpenSteps = 4;
+
+DropOutcome drop_recovery(uint64_t seed, bool measured) {
+  sb::Simulator& sim = simulator();
+  sb::EpisodeConfig config;
+  config.seed = seed;
+  config.width = config.height = 16;
+  const sb::SimObservation* obs = &sim.reset(config);
+  const double rest_z = obs->T_world_object.translation().z();
+  const sb::ExpertConfig ecfg = expert_config(measured);
+  sb::ScriptedExpert expert(sim.model(), sim.indices(), sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance),
+                            sim.episode().anchors.p_world_place, ecfg);
+  expert.set_controller(&sim.controller());
+  DropOutcome r;
+  r.o.episode = sim.episode();
+  // Judges the task from the drop on (the Simulator's monitor ends the episode once the dropped
+  // object has rested for a second).
+  sb::TaskMonitor monitor;
+  sb::TaskRules rules = sim.options().rules;
+  rules.time_limit_s = 1e9;  // the step bound below limits the episode
+  rules.table_x_min_m = sb::kTableFramePos[0] - sb::kTableHalfExtent[0];
+  rules.table_x_max_m = sb::kTableFramePos[0] + sb::kTableHalfExtent[0];
+  rules.table_y_min_m = sb::kTableFramePos[1] - sb::kTableHalfExtent[1];
+  rules.table_y_max_m = sb::kTableFramePos[1] + sb::kTableHalfExtent[1];
+  int forced_left = -1;  // -1: not yet dropped; then the forced-open steps left; 0: after
+  int after = 0;
+  for (int step = 0; step < 2 * kMaxSteps; ++step) {
+    if (forced_left < 0 && obs->events.done) break;  // finished without ever carrying
+    sb::Action a = expert.act(sim.data());
+    ++r.o.labels;
+    r.o.bad_labels += !label_ok(a, ecfg);
+    if (forced_left < 0 && expert.phase() == sb::ExpertPhase::kCarry &&
+        obs->T_world_object.translation().z() - rest_z >= 0.05) {
+      forced_left = kForcedOpenSteps;
+      r.dropped = true;
+    }
+    if (forced_left > 0) {
+      a[6] = 1.0;  // forced open: the object falls
+      if (--forced_left == 0) monitor.reset(sim.episode().anchors, rest_z, rules);
+    }
+    obs = &sim.step(a);
+    ++r.o.steps;
+    if (r.dropped && forced_left == 0) {
+      const sb::TaskEvents& ev = monitor.update(sb::task_step_input(sim.model(), sim.data(), sim.indices()));
+      if (++after > kMaxSteps || ev.done) break;
+    }
+  }
+  r.o.events = monitor.events();
+  r.o.recoveries = expert.recoveries();
+  r.o.last_phase = expert.phase_name();
+  r.regrasped = r.o.recoveries > 0;
+  r.success = r.dropped && r.o.events.place_success;
+  return r;
+}
+
+Tally drop(int n, bool measured, int* dropped_count) {
+  Tally t;
+  *dropped_count = 0;
+  for (int i = 0; i < n; ++i) {
+    const uint64_t seed = kFirstSeed + i;
+    if (skip_seed(seed)) continue;
+    const DropOutcome d = drop_recovery(seed, measured);
+    if (!d.dropped) {
+      std::printf("drop      seed %4llu: never carried, skipped\n", static_cast<unsigned long long>(seed));
+      continue;
+    }
+    ++*dropped_count;
+    t.add(d.o, d.success);
+    print("drop", measured, seed, d.o, d.success);
+  }
+  summary("drop during the carry (gripper forced open 4 steps), then re-grasp and place", measured, t);
+  return t;
+}
+
+}  // namespace
+
+// Short versions (a few seeds, the default run). Seeds 1000..: mug handle/rim, saucepan, thermos.
+TEST(ExpertReplan, DartNoiseStillCompletesTheTask) {
+  const Tally t = dart(4, true);
+  EXPECT_GE(t.ok, 3);
+  EXPECT_EQ(t.bad_labels, 0);
+}
+
+TEST(ExpertReplan, TakesOverFromAnotherActorsState) {
+  const Tally t = hand_over(4, true);
+  EXPECT_GE(t.ok, 3);
+  EXPECT_EQ(t.bad_labels, 0);
+}
+
+TEST(ExpertReplan, RelabelsStatesItDoesNotDrive) {
+  const Tally t = relabel(4, true);
+  EXPECT_GE(t.ok, 3);
+  EXPECT_EQ(t.bad_labels, 0);
+}
+
+TEST(ExpertReplan, RegraspsADroppedObject) {
+  int dropped = 0;
+  const Tally t = drop(4, true, &dropped);
+  EXPECT_GE(dropped, 3);
+  EXPECT_GE(t.recoveries, t.n);  // every drop was noticed
+  EXPECT_GE(t.ok, 2);
+  EXPECT_EQ(t.bad_labels, 0);
+}
+
+// In the default mode the expert plans from its own commands: it does not notice a drop.
+TEST(ExpertReplan, DefaultModeIsUnchangedAndIgnoresADrop) {
+  const sb::ExpertConfig c;
+  EXPECT_FALSE(c.plan_from_measured);
+  const DropOutcome d = drop_recovery(kFirstSeed, false);
+  ASSERT_TRUE(d.dropped);
+  EXPECT_EQ(d.o.recoveries, 0);
+  EXPECT_FALSE(d.success);
+}
+
+// The ~30-seed figures: the new mode against the default one.
+TEST(ExpertReplanSlow, DartNoise) {
+  const int n = slow_episode_count();
+  const Tally old_mode = dart(n, false), new_mode = dart(n, true);
+  EXPECT_GE(new_mode.rate(), 0.90);
+  EXPECT_GE(new_mode.ok, old_mode.ok);
+  EXPECT_EQ(new_mode.bad_labels, 0);
+}
+
+TEST(ExpertReplanSlow, HandOver) {
+  const int n = slow_episode_count();
+  const Tally old_mode = hand_over(n, false), new_mode = hand_over(n, true);
+  EXPECT_GE(new_mode.rate(), 0.90);
+  EXPECT_EQ(new_mode.bad_labels, 0);
+  (void)old_mode;
+}
+
+TEST(ExpertReplanSlow, Relabel) {
+  const int n = slow_episode_count();
+  const Tally old_mode = relabel(n, false), new_mode = relabel(n, true);
+  EXPECT_GE(new_mode.rate(), 0.80);
+  EXPECT_EQ(new_mode.bad_labels, 0);
+  (void)old_mode;
+}
+
+TEST(ExpertReplanSlow, DropRecovery) {
+  const int n = slow_episode_count();
+  int dropped_old = 0, dropped_new = 0;
+  const Tally old_mode = drop(n, false, &dropped_old), new_mode = drop(n, true, &dropped_new);
+  EXPECT_GE(dropped_new, n * 8 / 10);
+  EXPECT_GE(new_mode.rate(), 0.5);
+  EXPECT_GT(new_mode.ok, old_mode.ok);
+}
+
+// Without noise or another actor the new mode still does the task (its clean figure).
+TEST(ExpertReplanSlow, CleanEpisodes) {
+  const int n = slow_episode_count();
+  Tally t;
+  for (int i = 0; i < n; ++i) {
+    const uint64_t seed = kFirstSeed + i;
+    if (skip_seed(seed)) continue;
+    const Outcome o = run_loop(seed, true, 0, [](int, const sb::SimObservation&, const sb::Action* label) { return *label; });
+    t.add(o, o.events.place_success);
+    print("clean", true, seed, o, o.events.place_success);
+  }
+  summary("clean (the expert's own actions)", true, t);
+  EXPECT_GE(t.rate(), 0.90);
+  EXPECT_EQ(t.bad_labels, 0);
+}
