@@ -87,6 +87,9 @@
 //     act(); the action is the first unfinished phase's step, so no step is a pause;
 //   * holds poses (close, release, the carry height) by steering towards the latched goal, since
 //     noise or another actor moves the tcp while it "holds";
+//   * turns about world z (top-down transit, turn, carry) step towards the goal turned back about z
+//     to one max_rot_rad step from here: from a slightly tilted measured pose, the geodesic to a goal
+//     nearly 180 deg away has an axis far from vertical, and following it tilts the tool;
 //   * re-derives the phase from the state where the state contradicts it:
 //       - before close the gripper is commanded open; near the grasp (approach, or pregrasp within
 //         open_wait_m of the grasp pose) it waits in place until the measured opening is >=
