@@ -35,6 +35,7 @@ add_subdirectory(projection)
 add_subdirectory(anchor_server)
 add_subdirectory(sim_backend)
 add_subdirectory(policy)
+add_subdirectory(loop)
 add_subdirectory(xr_client)
 add_subdirectory(experiments)
 

@@ -11,8 +11,8 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "anchored_episode.hpp"
 #include "collect.hpp"
+#include "spacevla/loop/episode_runner.hpp"
 
 namespace ex = spacevla::experiments;
 namespace sb = spacevla::sim_backend;
@@ -42,8 +42,10 @@ int main(int argc, char** argv) {
     config.seed = ex::episode_seed(options.seed, i, 0);
     config.width = options.width;
     config.height = options.height;
-    const ex::RolloutResult r = ex::run_expert_episode(sim, config, nullptr, expert, options.max_steps, [](const ex::StepRecord&) {});
-    baseline_steps += r.steps;
+    spacevla::loop::ExpertSource source(expert);
+    spacevla::loop::RunOptions run;
+    run.max_steps = options.max_steps;
+    baseline_steps += spacevla::loop::EpisodeRunner(sim, nullptr).run(config, source, run).steps;
   }
   const double baseline_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - b0).count();
 

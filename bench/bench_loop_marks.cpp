@@ -1,6 +1,6 @@
 // The marking step as the closed loop runs it, and where its time goes. One expert episode of the
 // demo (mug by the handle, seed 3, orbiting camera, 320x240) on the real Simulator; every step marked
-// through AnchorMarker over loopback gRPC, exactly as the demo and collect do. Then, in the same run,
+// through the EpisodeRunner's AnchorMarker over loopback gRPC (the demo and collect with --server). Then, in the same run,
 // the same requests again:
 //   loop        RenderMasks timed inside the episode: the simulator (MuJoCo + llvmpipe's render
 //               threads) ran on the same two cores just before each call;
@@ -14,20 +14,20 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "anchored_episode.hpp"
+#include "spacevla/loop/anchor_marker.hpp"
+#include "spacevla/loop/episode_runner.hpp"
 #include "bench_scene.hpp"
 #include "bench_server.hpp"
 
 using namespace spacevla;
 using namespace spacevla::bench;
 namespace sb = spacevla::sim_backend;
-namespace ex = spacevla::experiments;
 
 int main(int argc, char** argv) {
   const int width = argc > 2 ? std::atoi(argv[1]) : 320, height = argc > 2 ? std::atoi(argv[2]) : 240;
   LoopbackAnchorServer loopback("spacevla_bench_loop_marks.db");
   anchor_server::AnchorEngine& engine = loopback.engine();
-  experiments::AnchorClient& client = loopback.client();
+  loop::AnchorClient& client = loopback.client();
   using Stub = v1::AnchorService::Stub;
 
   sb::SimOptions sim_options;
@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   episode.camera_motion = sb::CameraMotion::kOrbit;
   episode.width = width;
   episode.height = height;
-  ex::AnchorMarker marker(client, "bench_loop");
+  loop::AnchorMarker marker(client, "bench_loop");
 
   struct Recorded {
     v1::RenderMasksRequest request;
@@ -48,18 +48,19 @@ int main(int argc, char** argv) {
   };
   std::vector<Recorded> recorded;
   std::vector<double> loop_us, step_us;
-  cv::Mat3b marked;
-  v1::RenderMasksResponse masks;
   auto last = std::chrono::steady_clock::now();
-  sb::rollout_expert(sim, episode, sb::ExpertConfig{}, 400, [&](const sb::ExpertStep& step) {
-    const auto t0 = std::chrono::steady_clock::now();
-    if (step.obs.step_index > 0) step_us.push_back(std::chrono::duration<double, std::micro>(t0 - last).count());
-    if (step.obs.step_index == 0) marker.begin(sim.episode(), sim);
-    const auto t1 = std::chrono::steady_clock::now();
-    marker.mark(step.obs, &marked, &masks);
+  loop::ExpertSource expert;
+  loop::RunOptions run;
+  run.max_steps = 400;
+  run.keep_marker_scene = true;  // replayed below
+  loop::EpisodeRunner runner(sim, &marker);
+  runner.run(episode, expert, run, [&](const loop::StepRecord& r) {
+    const auto now = std::chrono::steady_clock::now();
+    // act + simulate + render between two marks
+    if (r.step_index > 0) step_us.push_back(std::chrono::duration<double, std::micro>(now - last).count() - 1e3 * r.mark_ms);
+    loop_us.push_back(1e3 * r.mark_ms);
+    recorded.push_back({marker.last_request(), r.stage == policy::TaskStage::kPostGrasp});
     last = std::chrono::steady_clock::now();
-    loop_us.push_back(std::chrono::duration<double, std::micro>(last - t1).count());
-    recorded.push_back({marker.last_request(), step.obs.events.grasp_done});
   });
 
   // Replay in the same order, with the scene's stage as it was (stage changes untimed).

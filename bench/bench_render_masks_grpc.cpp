@@ -4,7 +4,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "anchor_client.hpp"
+#include "spacevla/loop/anchor_client.hpp"
 #include "bench_scene.hpp"
 #include "bench_server.hpp"
 #include "spacevla/wire/convert.hpp"
@@ -15,7 +15,7 @@ using namespace spacevla::bench;
 int main(int argc, char** argv) {
   const int iterations = argc > 1 ? std::max(10, std::atoi(argv[1])) : 2000;
   LoopbackAnchorServer loopback("spacevla_bench_render_masks.db");
-  experiments::AnchorClient& client = loopback.client();
+  loop::AnchorClient& client = loopback.client();
   using Stub = v1::AnchorService::Stub;
 
   const pj::AssetCatalog catalog(SPACEVLA_ASSETS_DIR);

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <string>
 
-#include "anchor_client.hpp"
+#include "spacevla/loop/anchor_client.hpp"
 #include "spacevla/anchor_server/service.hpp"
 
 namespace spacevla::bench {
@@ -17,7 +17,7 @@ class LoopbackAnchorServer {
   ~LoopbackAnchorServer() { server_.Shutdown(); }
 
   anchor_server::AnchorEngine& engine() { return engine_; }
-  experiments::AnchorClient& client() { return client_; }
+  loop::AnchorClient& client() { return client_; }
 
  private:
   static anchor_server::EngineOptions options(const std::string& db_name) {
@@ -36,7 +36,7 @@ class LoopbackAnchorServer {
 
   anchor_server::AnchorEngine engine_;
   anchor_server::AnchorServer server_;
-  experiments::AnchorClient client_;
+  loop::AnchorClient client_;
 };
 
 }  // namespace spacevla::bench

@@ -1,10 +1,11 @@
 # experiments: the `spacevla` command-line tool (demo, anchors, collect; train, eval, report later).
-add_library(spacevla_experiments STATIC anchor_client.cpp demo.cpp anchors_cli.cpp anchored_episode.cpp collect.cpp
-  dataset_stats.cpp episode_json.cpp progress.cpp)
+# The episode loop and the clients it shares live in loop/ (spacevla_loop).
+add_library(spacevla_experiments STATIC demo.cpp anchors_cli.cpp collect.cpp dataset_stats.cpp episode_json.cpp
+  progress.cpp)
 target_include_directories(spacevla_experiments PUBLIC .)
 target_link_libraries(spacevla_experiments
-  PUBLIC spacevla_anchor_core spacevla_projection spacevla_wire spacevla_wire_status spacevla_sim_rollout spacevla_xr_client CLI11::CLI11
-    nlohmann_json::nlohmann_json
+  PUBLIC spacevla_loop spacevla_anchor_core spacevla_projection spacevla_wire spacevla_wire_status spacevla_xr_client
+    CLI11::CLI11 nlohmann_json::nlohmann_json
   PRIVATE opencv_imgproc)
 
 add_executable(spacevla main.cpp)

@@ -4,9 +4,12 @@
 #include <iostream>
 #include <memory>
 
-#include "anchor_client.hpp"
+#include "spacevla/loop/anchor_client.hpp"
 
 namespace spacevla::experiments {
+
+using loop::AnchorClient;
+
 namespace {
 
 struct AnchorsOptions {

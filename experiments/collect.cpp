@@ -24,15 +24,16 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "anchor_client.hpp"
-#include "anchored_episode.hpp"
 #include "dataset_stats.hpp"
 #include "episode_json.hpp"
 #include "progress.hpp"
 #include "spacevla/anchor_server/engine.hpp"
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
-#include "spacevla/sim_backend/label_motion.hpp"
+#include "spacevla/loop/anchor_client.hpp"
+#include "spacevla/loop/anchor_marker.hpp"
+#include "spacevla/loop/episode_runner.hpp"
+#include "spacevla/loop/label_motion.hpp"
 #include "spacevla/wire/convert.hpp"
 
 namespace spacevla::experiments {
@@ -41,6 +42,8 @@ namespace fs = std::filesystem;
 namespace pj = spacevla::projection;
 namespace sb = spacevla::sim_backend;
 using nlohmann::json;
+using loop::AnchorClient;
+using loop::AnchorMarker;
 
 namespace {
 
@@ -103,12 +106,21 @@ constexpr const char* kProprioConvention =
 std::string dataset_key(const CollectOptions& o) { return o.anchors ? o.dataset_name : o.dataset_name + "_no_anchors"; }
 
 // What shapes the data: a resumed collect must match it.
+bool dart_enabled(const CollectOptions& o) { return o.dart_sigma_m > 0 || o.dart_sigma_rad > 0; }
+
 json config_json(const CollectOptions& o) {
-  return {{"episodes", o.episodes},       {"seed", o.seed},           {"width", o.width},
+  json config = {{"episodes", o.episodes},       {"seed", o.seed},           {"width", o.width},
           {"height", o.height},           {"camera", o.camera},       {"mask_mode", o.mode},
           {"anchors", o.anchors},         {"train_fraction", o.train_fraction},
           {"max_steps", o.max_steps},     {"max_attempts", o.max_attempts},
           {"expert_step_m", o.expert_step_m}, {"dataset_name", o.dataset_name}};
+  // DART noise: recorded only when on, so a default dataset's files stay what they were before the
+  // option existed (and a resume of one with noise asked for is refused, as with any other option).
+  if (dart_enabled(o)) {
+    config["dart_sigma_m"] = o.dart_sigma_m;
+    config["dart_sigma_rad"] = o.dart_sigma_rad;
+  }
+  return config;
 }
 
 sb::CameraMotion camera_for(const std::string& camera, uint64_t seed) {
@@ -141,13 +153,19 @@ void validate(const CollectOptions& o) {
   if (!(o.expert_step_m > 0.001 && o.expert_step_m <= 0.04)) {
     throw std::invalid_argument("--expert-step: must be in (0.001, 0.04] m (the controller clamps at 0.05)");
   }
+  // At most a third of the controller's 0.05 m / 0.25 rad per-step clamps: the noise clipped there
+  // would no longer be Gaussian.
+  if (!(o.dart_sigma_m >= 0 && o.dart_sigma_m <= 0.015)) throw std::invalid_argument("--dart-sigma-m: must be in [0, 0.015] m");
+  if (!(o.dart_sigma_rad >= 0 && o.dart_sigma_rad <= 0.08)) {
+    throw std::invalid_argument("--dart-sigma-rad: must be in [0, 0.08] rad");
+  }
   if (o.camera != "random") sb::parse_camera_motion(o.camera);  // throws naming the accepted ones
-  parse_mask_mode(o.mode);
+  loop::parse_mask_mode(o.mode);
 }
 
-bool demonstration_ok(const RolloutResult& r) { return r.clean_success() && r.actions_executed_as_given(); }
+bool demonstration_ok(const loop::EpisodeOutcome& r) { return r.clean_success() && r.actions_executed_as_given(); }
 
-struct EpisodeOutcome {
+struct EpisodeResult {
   bool success = false;
   int attempts = 0;
   int first_attempt_success = 0;
@@ -166,17 +184,11 @@ class Worker {
     client_ = engine != nullptr ? std::make_unique<AnchorClient>(*engine) : std::make_unique<AnchorClient>(address, o.token);
     // Scene ids carry the pid: two collects may share one --server.
     marker_ = std::make_unique<AnchorMarker>(*client_, "collect_" + std::to_string(::getpid()) + "_w" + std::to_string(id),
-                                             MarkerOptions{parse_mask_mode(o.mode), 0.5});
-  }
-  ~Worker() {
-    try {
-      if (marker_) marker_->end();
-    } catch (...) {  // the server may already be gone; the scene dies with its database
-    }
+                                             loop::MarkerOptions{loop::parse_mask_mode(o.mode), 0.5});
   }
 
-  EpisodeOutcome collect(int index, const fs::path& out_dir) {
-    EpisodeOutcome outcome;
+  EpisodeResult collect(int index, const fs::path& out_dir) {
+    EpisodeResult outcome;
     const fs::path partial = out_dir / ("." + episode_prefix(index) + ".partial");
     for (int attempt = 0; attempt < options_.max_attempts; ++attempt) {
       fs::remove_all(partial);
@@ -211,12 +223,19 @@ class Worker {
     config.height = options_.height;
     sb::ExpertConfig expert;
     expert.max_step_m = options_.expert_step_m;
+    loop::ExpertSource expert_source(expert);
+    loop::RunOptions run;
+    run.max_steps = options_.max_steps;
+    run.noise.translation_sigma_m = options_.dart_sigma_m;
+    run.noise.rotation_sigma_rad = options_.dart_sigma_rad;
+    run.noise.seed = options_.seed;
 
     fs::create_directories(dir / "frames" / "raw");
     fs::create_directories(dir / "frames" / "marked");
     std::ofstream trajectory(dir / "trajectory.jsonl");
     std::ofstream train(dir / "openvla_train.jsonl");
-    const std::string instruction = options_.anchors ? kAnchorInstruction : kNoAnchorInstruction;
+    const std::string instruction = options_.anchors ? loop::kAnchorInstruction : loop::kNoAnchorInstruction;
+    run.instruction = instruction;
     json frames = json::array();
     int frame_count = 0;
     if (marker_) {
@@ -226,8 +245,11 @@ class Worker {
       marker_->set_anchor_ids(id + "_grasp", id + "_place");
     }
     IntentCounts intent;  // this episode's grasp intent before the grasp
-    const RolloutResult result = run_expert_episode(
-        sim_, config, marker_.get(), expert, options_.max_steps, [&](const StepRecord& r) {
+    // Each step's label is the expert's clean action; with DART noise the executed one (stepped) is
+    // recorded beside it as executed_action.
+    const bool dart = dart_enabled(options_);
+    loop::EpisodeRunner runner(sim_, marker_.get());
+    const loop::EpisodeOutcome result = runner.run(config, expert_source, run, [&](const loop::StepRecord& r) {
           const int k = r.obs.step_index;
           const std::string name = frame_name(k);
           pj::write_png_rgb((dir / "frames" / "raw" / name).string(), r.obs.frame.rgb);
@@ -238,16 +260,17 @@ class Worker {
                       {"joint_positions_rad", r.obs.joint_positions_rad},
                       {"T_world_tcp", pose_json(r.obs.T_world_tcp)},
                       {"gripper_opening", r.obs.gripper_opening},
-                      {"action", r.has_action ? json(r.action) : json(nullptr)},
-                      {"gripper_command", r.has_action ? json(r.action[6]) : json(nullptr)},
-                      {"stage", r.obs.events.grasp_done ? "POST_GRASP" : "PRE_GRASP"},
-                      {"expert_phase", r.expert_phase},
+                      {"action", r.has_action ? json(r.label) : json(nullptr)},
+                      {"gripper_command", r.has_action ? json(r.label[6]) : json(nullptr)},
+                      {"stage", policy::to_string(r.stage)},
+                      {"expert_phase", r.actor_phase},
                       {"T_world_object", pose_json(r.obs.T_world_object)},
                       {"events", events_json(r.obs.events)}};
+          if (dart) row["executed_action"] = r.has_action ? json(r.executed) : json(nullptr);
           trajectory << row.dump() << '\n';
           json masks = json::array();
           for (const v1::AnchorMask& m : r.masks.masks()) masks.push_back(mask_json(m));
-          if (options_.anchors && r.masks.stage() != v1::POST_GRASP) {
+          if (options_.anchors && r.stage != policy::TaskStage::kPostGrasp) {
             ++intent.pre_grasp_frames;
             for (const v1::AnchorMask& m : r.masks.masks()) {
               if (m.kind() != v1::GRASP) continue;
@@ -257,10 +280,14 @@ class Worker {
           }
           frames.push_back({{"step", k}, {"camera", camera_json(r.obs.camera)}, {"masks", masks}});
           if (r.has_action) {
-            train << json{{"image", "frames/marked/" + name}, {"instruction", instruction}, {"action", r.action}}.dump()
+            train << json{{"image", "frames/marked/" + name}, {"instruction", instruction}, {"action", r.label}}.dump()
                   << '\n';
           }
         });
+    if (result.failed()) {  // the anchor server or the simulator failed: not a demonstration to re-draw
+      throw std::runtime_error(episode_prefix(index) + " (seed " + std::to_string(seed) + "): " +
+                               loop::to_string(result.reason) + ": " + result.message);
+    }
     trajectory.close();
     train.close();
     if (!trajectory || !train) throw std::runtime_error("cannot write the episode files in " + dir.string());
@@ -270,7 +297,7 @@ class Worker {
     // re-derived from the files alone: T_world_anchor = T_world_parent * T_parent_anchor (the object
     // at its initial pose here; its pose per frame is in trajectory.jsonl).
     json scene_objects = json::array();
-    const v1::CreateSceneRequest scene = tabletop_scene_request("", e.object, sb::object_pose(e.spec));
+    const v1::CreateSceneRequest scene = loop::tabletop_scene_request("", e.object, sb::object_pose(e.spec));
     for (const v1::SceneObject& so : scene.objects()) {
       pj::Isometry3d T_world_parent = pj::Isometry3d::Identity();
       const std::string error = wire::from_proto(so.t_world_object(), "T_world_object", &T_world_parent);
@@ -433,14 +460,16 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
     camera_mix[meta.at("camera").get<std::string>()] += 1;
     {
       std::ifstream trajectory(out_dir / name / "trajectory.jsonl");
-      sb::LabelMotionTracker tracker;
+      loop::LabelMotionTracker tracker;
       std::optional<json> previous;
       for (std::string line; std::getline(trajectory, line);) {
         json row = json::parse(line);
         const Eigen::Isometry3d T_world_tcp = pose_from_json(row.at("T_world_tcp"), name + " T_world_tcp");
         if (previous) {
+          // The executed action (DART: the label plus its noise) is what the motion followed.
+          const char* executed = previous->contains("executed_action") ? "executed_action" : "action";
           tracker.add(pose_from_json(previous->at("T_world_tcp"), name + " T_world_tcp"),
-                      previous->at("action").get<sb::Action>(), T_world_tcp);
+                      previous->at(executed).get<sb::Action>(), T_world_tcp);
         }
         if (row.at("action").is_null()) break;
         if (is_train) train_proprio.push_back(proprio_row(T_world_tcp, row.at("gripper_opening").get<double>()));
@@ -520,7 +549,7 @@ void write_dataset_files(const CollectOptions& o, const fs::path& out_dir, Colle
                   {"per_affordance", affordances},
                   {"camera_mix", camera_mix},
                   // Each included step's action against the tcp motion that followed it
-                  // (sim_backend/label_motion.hpp), from trajectory.jsonl.
+                  // (loop/label_motion.hpp), from trajectory.jsonl.
                   {"label_motion", label_motion},
                   // Per action dimension, the fraction of training actions outside the training
                   // split's [q01, q99] (what OpenVLA's BOUNDS_Q99 normalisation clips).
@@ -621,7 +650,7 @@ CollectSummary run_collect(const CollectOptions& options) {
         Worker worker(options, engine.get(), address, id, created_utc);
         for (size_t k; !stop && (k = next++) < pending.size();) {
           const int index = pending[k];
-          const EpisodeOutcome outcome = worker.collect(index, out_dir);
+          const EpisodeResult outcome = worker.collect(index, out_dir);
           {
             std::lock_guard<std::mutex> lock(mutex);
             ++summary.collected;

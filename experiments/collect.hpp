@@ -2,10 +2,10 @@
 //
 // For each episode index i in [0, N): the Simulator's randomized episode for seed base + i (object,
 // pose, grasp affordance, place spot; camera mode drawn from the seed unless fixed), run by the
-// scripted expert with its anchors on an anchor server (AnchorMarker: masks re-projected every step,
-// the grasp anchor retired at the grasp event). A failed demonstration (the task rules' full-task
-// failure, the object pushed before the grasp: RolloutResult::clean_success, or an action the controller
-// could not execute as given: RolloutResult::actions_executed_as_given) is re-drawn with the next
+// scripted expert with its anchors on an anchor server, through loop/'s EpisodeRunner (AnchorMarker:
+// masks re-projected every step, the grasp anchor retired at the grasp event). A failed demonstration (the task rules' full-task
+// failure, the object pushed before the grasp: EpisodeOutcome::clean_success, or an action the controller
+// could not execute as given: EpisodeOutcome::actions_executed_as_given) is re-drawn with the next
 // attempt's seed (base + i + attempt * 2^32), up to max_attempts; so episode i is deterministic for a
 // base seed, whatever the worker count or how often the job was interrupted.
 //
@@ -19,8 +19,9 @@
 //     frames/raw/NNNN.png          the rendered RGB observation of step NNNN
 //     frames/marked/NNNN.png       the same with the anchor masks composited (what the VLA sees)
 //     trajectory.jsonl             per observation: time, joints, tcp pose, gripper opening, the
-//                                  action taken from it (null on the last), gripper command, task
-//                                  stage, expert phase, object pose, task events
+//                                  action taken from it (null on the last; the expert's clean label),
+//                                  gripper command, task stage, expert phase, object pose, task
+//                                  events; with DART noise also executed_action (what was stepped)
 //     annotations.json             the anchors as stored (object-relative poses, radii; ids derived
 //                                  from the seed), their parents' poses (scene_objects: the table,
 //                                  the object at its initial pose) and per frame the camera (pose,
@@ -67,6 +68,11 @@ struct CollectOptions {
   int max_steps = 300;                 // 30 s at 10 Hz: the task's time limit
   int max_attempts = 3;
   double expert_step_m = 0.007;        // expert translation per step: ~146 frames per episode (the paper: ~150)
+  // DART: Gaussian noise added to the executed actions' translation (m) and rotation (rad) components
+  // (seeded per episode from the base seed and the episode's seed; the gripper never perturbed). The
+  // recorded action stays the expert's clean one: its correction from the perturbed state. 0: off.
+  double dart_sigma_m = 0;
+  double dart_sigma_rad = 0;
   std::string server;                  // host:port of a running anchor server; empty = start one in-process
   std::string token;
   std::string dataset_name = "spacevla_tabletop";

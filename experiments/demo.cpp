@@ -12,9 +12,10 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "anchor_client.hpp"
-#include "anchored_episode.hpp"
 #include "episode_json.hpp"
+#include "spacevla/loop/anchor_client.hpp"
+#include "spacevla/loop/anchor_marker.hpp"
+#include "spacevla/loop/episode_runner.hpp"
 #include "spacevla/anchor_server/service.hpp"
 #include "spacevla/xr_client/scripted.hpp"
 #include "spacevla/projection/image_io.hpp"
@@ -32,6 +33,9 @@ namespace sb = spacevla::sim_backend;
 using json = nlohmann::json;
 using Stub = v1::AnchorService::Stub;
 using Clock = std::chrono::steady_clock;
+using loop::AnchorClient;
+using loop::AnchorMarker;
+using loop::RpcError;
 
 namespace {
 
@@ -61,8 +65,8 @@ sb::CameraMotion parse_camera(const std::string& camera) {
 }
 
 void validate(const DemoOptions& o) {
-  parse_mask_mode(o.mode);
-  parse_hidden_policy(o.hidden);
+  loop::parse_mask_mode(o.mode);
+  loop::parse_hidden_policy(o.hidden);
   parse_camera(o.camera);
   if (o.width < 16 || o.height < 16 || o.width > 1920 || o.height > 1920) {
     throw std::invalid_argument("--size: width and height must be in [16, 1920]");
@@ -115,7 +119,7 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
                                                   const sb::EpisodeInfo& episode, const pj::Isometry3d& T_world_object,
                                                   const fs::path& out) {
   delete_scene(client, scene_id);
-  const v1::CreateSceneRequest create = tabletop_scene_request(scene_id, episode.object, T_world_object);
+  const v1::CreateSceneRequest create = loop::tabletop_scene_request(scene_id, episode.object, T_world_object);
   client.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
 
   const pj::Isometry3d T_world_grasp = T_world_object * episode.T_object_grasp;
@@ -266,10 +270,10 @@ int run_demo(const DemoOptions& options) {
   config.want_depth = true;  // sent with RenderMasks: the arm hides the marks behind it
   sb::ExpertConfig expert;
   expert.max_step_m = options.expert_step_m;
-  MarkerOptions marker_options;
-  marker_options.mode = parse_mask_mode(options.mode);
+  loop::MarkerOptions marker_options;
+  marker_options.mode = loop::parse_mask_mode(options.mode);
   marker_options.alpha = options.alpha;
-  marker_options.hidden = parse_hidden_policy(options.hidden);
+  marker_options.hidden = loop::parse_hidden_policy(options.hidden);
   AnchorMarker marker(client, "demo", marker_options);
 
   // 3. Outputs written per step.
@@ -281,55 +285,57 @@ int run_demo(const DemoOptions& options) {
   double render_ms_total = 0, render_ms_max = 0, step_ms_total = 0;
   int rendered = 0, first_post_grasp = -1;
   std::pair<RayAuthored, RayAuthored> authored;
-  cv::Mat3b marked;
-  v1::RenderMasksResponse masks;
   auto t_step = Clock::now();
 
-  // The runner drives reset -> act -> step; each observation is marked here (the marker's scene,
-  // anchors and stage handling, timed per call) rather than inside the runner, so the demo can report
-  // what RenderMasks itself costs.
-  const RolloutResult result = run_expert_episode(sim, config, nullptr, expert, options.max_steps, [&](const StepRecord& r) {
-    const int k = r.obs.step_index;
-    if (k == 0) {
-      const sb::EpisodeInfo& episode = sim.episode();
-      std::cout << "episode: seed " << episode.seed << ", " << episode.object << " '" << episode.affordance << "', "
-                << options.camera << " camera, " << options.width << "x" << options.height << ", mode "
-                << options.mode << "; expert step " << options.expert_step_m << " m\n";
-      marker.begin(episode, sim);
-      authored = author_by_ray(client, address, options.token, "demo_authoring", episode, r.obs.T_world_object, out);
-      for (const auto* a : {&authored.first, &authored.second}) {
-        const v1::Anchor& explicit_anchor =
-            a->anchor.kind() == v1::GRASP ? marker.grasp_anchor() : marker.place_anchor();
-        std::cout << "  " << v1::AnchorKind_Name(a->anchor.kind()) << " anchor " << explicit_anchor.anchor_id()
-                  << " on '" << explicit_anchor.parent_object_id() << "' at " << fmt_vec(vec(explicit_anchor.p_world()))
-                  << " r=" << explicit_anchor.radius_m() << " m; authored in XR (simulated headset) onto '"
-                  << a->anchor.parent_object_id() << "': " << std::fixed << std::setprecision(1)
-                  << 1000 * a->deviation_m << " mm away\n"
-                  << std::defaultfloat;
-        if (a->deviation_m > kRayAuthoringToleranceM) {
-          throw std::runtime_error("ray-cast authoring of the " + v1::AnchorKind_Name(a->anchor.kind()) +
-                                   " anchor landed " + std::to_string(1000 * a->deviation_m) + " mm from the episode's (" +
-                                   fmt_vec(vec(a->anchor.p_world())) + " vs " + fmt_vec(a->p_expected) + ")");
-        }
+  // The episode runner marks every observation (timed per step: mark_ms), the expert acts on it.
+  // Before the first mark the same two anchors are authored in XR against the episode's start state.
+  loop::RunOptions run;
+  run.max_steps = options.max_steps;
+  run.keep_marker_scene = true;  // `spacevla anchors list --scene demo` after a demo on a --server
+  run.on_begin = [&](const sb::Simulator& s) {
+    const sb::EpisodeInfo& episode = s.episode();
+    std::cout << "episode: seed " << episode.seed << ", " << episode.object << " '" << episode.affordance << "', "
+              << options.camera << " camera, " << options.width << "x" << options.height << ", mode "
+              << options.mode << "; expert step " << options.expert_step_m << " m\n";
+    authored = author_by_ray(client, address, options.token, "demo_authoring", episode, s.observation().T_world_object, out);
+    for (const auto* a : {&authored.first, &authored.second}) {
+      const v1::Anchor& explicit_anchor =
+          a->anchor.kind() == v1::GRASP ? marker.grasp_anchor() : marker.place_anchor();
+      std::cout << "  " << v1::AnchorKind_Name(a->anchor.kind()) << " anchor " << explicit_anchor.anchor_id()
+                << " on '" << explicit_anchor.parent_object_id() << "' at " << fmt_vec(vec(explicit_anchor.p_world()))
+                << " r=" << explicit_anchor.radius_m() << " m; authored in XR (simulated headset) onto '"
+                << a->anchor.parent_object_id() << "': " << std::fixed << std::setprecision(1)
+                << 1000 * a->deviation_m << " mm away\n"
+                << std::defaultfloat;
+      if (a->deviation_m > kRayAuthoringToleranceM) {
+        throw std::runtime_error("ray-cast authoring of the " + v1::AnchorKind_Name(a->anchor.kind()) +
+                                 " anchor landed " + std::to_string(1000 * a->deviation_m) + " mm from the episode's (" +
+                                 fmt_vec(vec(a->anchor.p_world())) + " vs " + fmt_vec(a->p_expected) + ")");
       }
-      t_step = Clock::now();
     }
-    const double step_ms = ms_since(t_step);  // expert + simulate + render this observation (0 for the reset's)
+    t_step = Clock::now();
+  };
+  loop::ExpertSource expert_source(expert);
+  loop::EpisodeRunner runner(sim, &marker);
+  const loop::EpisodeOutcome result = runner.run(config, expert_source, run, [&](const loop::StepRecord& r) {
+    const int k = r.obs.step_index;
+    // act + simulate + render since the last record (0 for the reset's observation), without the marking
+    const double step_ms = k > 0 ? std::max(0.0, ms_since(t_step) - r.mark_ms) : 0.0;
     if (k > 0) step_ms_total += step_ms;
-    const auto t0 = Clock::now();
-    marker.mark(r.obs, &marked, &masks);
-    const double render_ms = ms_since(t0);
+    const double render_ms = r.mark_ms;
     render_ms_total += render_ms;
     render_ms_max = std::max(render_ms_max, render_ms);
     ++rendered;
-    const bool post_grasp = masks.stage() == v1::POST_GRASP;
+    const v1::RenderMasksResponse& masks = r.masks;
+    const cv::Mat3b& marked = r.marked;
+    const bool post_grasp = r.stage == policy::TaskStage::kPostGrasp;
     if (post_grasp && first_post_grasp < 0) first_post_grasp = k;
 
     char name[32];
     std::snprintf(name, sizeof name, "frame_%03d.png", k);
     pj::write_png_rgb((out / name).string(), marked);
     video.write(marked);
-    TileSource tile{cv::Mat3b(), k, post_grasp, r.expert_phase};
+    TileSource tile{cv::Mat3b(), k, post_grasp, r.actor_phase};
     for (const v1::AnchorMask& m : masks.masks()) tile.hidden_px += static_cast<int>(m.hidden_pixel_count());
     cv::resize(marked, tile.image, cv::Size(), tile_scale, tile_scale, tile_scale < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
     frames_for_sheet.push_back(std::move(tile));
@@ -337,13 +343,13 @@ int run_demo(const DemoOptions& options) {
     json row = {{"step", k},
                 {"time_s", r.obs.time_s},
                 {"stage", v1::TaskStage_Name(masks.stage())},
-                {"expert_phase", r.expert_phase},
+                {"expert_phase", r.actor_phase},
                 {"gripper_opening", r.obs.gripper_opening},
                 {"object_z_m", r.obs.T_world_object.translation().z()},
                 {"render_masks_ms", render_ms}};
     std::ostringstream line;
     line << std::fixed << std::setprecision(2) << "step " << std::setw(3) << k << "  " << std::setw(10) << std::left
-         << r.expert_phase << std::right << (post_grasp ? " post-grasp" : " pre-grasp ") << "  sim+render " << std::setw(6)
+         << r.actor_phase << std::right << (post_grasp ? " post-grasp" : " pre-grasp ") << "  act+sim+render " << std::setw(6)
          << step_ms << " ms  masks " << std::setw(5) << render_ms << " ms";
     for (const v1::AnchorMask& m : masks.masks()) {
       const std::string kind = m.kind() == v1::GRASP ? "grasp" : "place";
@@ -356,6 +362,11 @@ int run_demo(const DemoOptions& options) {
     frame_rows.push_back(std::move(row));
     t_step = Clock::now();
   });
+  if (result.failed()) {
+    video.close();
+    throw std::runtime_error(std::string("demo episode ended with ") + loop::to_string(result.reason) + ": " +
+                             result.message);
+  }
   video.close();
 
   const sb::TaskEvents& ev = result.events;

@@ -1,7 +1,7 @@
 // `spacevla demo`: the main job on embedded defaults. Starts the anchor server (or uses --server), runs
 // one MuJoCo pick-and-place episode of the scripted expert under a moving (orbiting) camera, and marks
 // every observation with the anchor masks the server re-projects for that step's camera and object
-// pose (the episode runner of anchored_episode.hpp: green grasp decal until the grasp is done, then
+// pose (loop/'s EpisodeRunner with an AnchorMarker: green grasp decal until the grasp is done, then
 // only the blue place anchor). Before the episode it authors the same two anchors the way an XR user
 // does, by ray-casting (CreateAnchor with a RayPlacement) into a copy of the scene, and checks they land
 // within kRayAuthoringToleranceM of the episode's anchors.
@@ -47,7 +47,7 @@ struct DemoOptions {
 
 // Returns the process exit code: 0, or kDemoExitTaskFailed (after writing every output and a message
 // on stderr) when the expert fails the task. Throws std::invalid_argument on bad options (naming the
-// option), RpcError / std::runtime_error on failed calls or writes.
+// option), loop::RpcError / std::runtime_error on failed calls or writes.
 int run_demo(const DemoOptions& options);
 
 }  // namespace spacevla::experiments

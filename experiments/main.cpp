@@ -6,7 +6,7 @@
 #include <cstdio>
 #include <iostream>
 
-#include "anchor_client.hpp"
+#include "spacevla/loop/anchor_client.hpp"
 #include "anchors_cli.hpp"
 #include "collect.hpp"
 #include "demo.hpp"
@@ -98,6 +98,13 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   collect_cmd->add_option("--expert-step", collect.expert_step_m, "expert translation per step, metres")
       ->capture_default_str();
+  collect_cmd->add_option("--dart-sigma-m", collect.dart_sigma_m,
+                          "DART: std. deviation of the noise added to each executed translation component, metres "
+                          "(the recorded action stays the expert's clean label; 0: off)")
+      ->capture_default_str();
+  collect_cmd->add_option("--dart-sigma-rad", collect.dart_sigma_rad,
+                          "DART: std. deviation of the noise added to each executed rotation component, radians")
+      ->capture_default_str();
   collect_cmd->add_option("--server", collect.server, "use a running anchor server (host:port) instead of starting one");
   collect_cmd->add_option("--token", collect.token, "bearer token for --server")->envname("SPACEVLA_TOKEN");
   collect_cmd->add_option("--assets", collect.assets_dir, "asset folder")->capture_default_str();
@@ -125,7 +132,7 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
-  } catch (const RpcError& e) {
+  } catch (const spacevla::loop::RpcError& e) {
     std::cerr << "spacevla: " << e.what() << std::endl;
     return 2;
   } catch (const std::exception& e) {

@@ -3,7 +3,7 @@
 include(GoogleTest)
 
 # Subfolders add themselves here when they exist.
-foreach(suite assets projection anchor_server sim_backend policy python experiments xr_client)
+foreach(suite assets projection anchor_server sim_backend policy loop python experiments xr_client)
   if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/${suite}/CMakeLists.txt")
     add_subdirectory(${suite})
   endif()

@@ -11,7 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "anchored_episode.hpp"
+#include "spacevla/loop/anchor_marker.hpp"
 #include "collect.hpp"
 #include "dataset_stats.hpp"
 #include "episode_json.hpp"
@@ -167,7 +167,7 @@ TEST(Collect, WritesThePapersLayoutResumesAndIsDeterministic) {
     EXPECT_EQ(trajectory.back()["events"]["place_success"], true);
     const std::vector<json> samples = read_jsonl(dir / "openvla_train.jsonl");
     ASSERT_EQ(samples.size(), static_cast<size_t>(steps));
-    EXPECT_EQ(samples[0]["instruction"], std::string(spacevla::experiments::kAnchorInstruction));
+    EXPECT_EQ(samples[0]["instruction"], std::string(spacevla::loop::kAnchorInstruction));
     EXPECT_EQ(samples[5]["action"], trajectory[5]["action"]);
     EXPECT_TRUE(fs::exists(dir / samples[5]["image"].get<std::string>()));
 
@@ -365,7 +365,7 @@ TEST(Collect, NoAnchorBaselineUnderTheFixedCamera) {
   std::set<std::string> cameras;
   for (const auto& [index, dir] : dirs) {
     EXPECT_EQ(slurp(dir / "frames" / "raw" / "0003.png"), slurp(dir / "frames" / "marked" / "0003.png"));
-    EXPECT_EQ(read_jsonl(dir / "openvla_train.jsonl")[0]["instruction"], std::string(spacevla::experiments::kNoAnchorInstruction));
+    EXPECT_EQ(read_jsonl(dir / "openvla_train.jsonl")[0]["instruction"], std::string(spacevla::loop::kNoAnchorInstruction));
     const json ann = read_json(dir / "annotations.json");
     EXPECT_TRUE(ann["grasp_anchor"].is_null());
     EXPECT_EQ(read_json(dir / "metadata.json")["camera"], "static");
@@ -404,4 +404,56 @@ TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
   o = small("bad", 1);
   o.train_fraction = 1.5;
   EXPECT_NE(message(o).find("--train-fraction"), std::string::npos);
+  o = small("bad", 1);
+  o.dart_sigma_m = -0.001;
+  EXPECT_NE(message(o).find("--dart-sigma-m"), std::string::npos);
+  o = small("bad", 1);
+  o.dart_sigma_rad = 0.5;
+  EXPECT_NE(message(o).find("--dart-sigma-rad"), std::string::npos);
+}
+
+// DART: the executed actions carry the noise, the recorded labels are the expert's clean actions;
+// the sigmas are part of the dataset's options (recorded, and a resume must match them).
+TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
+  ex::CollectOptions o = small("dart", 1);
+  o.anchors = false;
+  o.camera = "static";
+  o.dart_sigma_m = 0.002;
+  o.dart_sigma_rad = 0.01;
+  o.max_attempts = 1;
+  ex::run_collect(o);
+  const json config = read_json(fs::path(o.out_dir) / "collect_config.json");
+  EXPECT_EQ(config["dart_sigma_m"], 0.002);
+  EXPECT_EQ(config["dart_sigma_rad"], 0.01);
+  const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
+  ASSERT_EQ(dirs.size(), 1u);
+  const std::vector<json> rows = read_jsonl(dirs.begin()->second / "trajectory.jsonl");
+  const std::vector<json> train = read_jsonl(dirs.begin()->second / "openvla_train.jsonl");
+  ASSERT_GT(rows.size(), 10u);
+  size_t acted = 0;
+  for (const json& row : rows) {
+    ASSERT_TRUE(row.contains("executed_action"));
+    if (row["action"].is_null()) {
+      EXPECT_TRUE(row["executed_action"].is_null());
+      continue;
+    }
+    const std::vector<double> label = row["action"].get<std::vector<double>>();
+    const std::vector<double> executed = row["executed_action"].get<std::vector<double>>();
+    ASSERT_EQ(executed.size(), 7u);
+    for (int i = 0; i < 6; ++i) EXPECT_NE(executed[i], label[i]) << "step " << row["step"] << " component " << i;
+    EXPECT_EQ(executed[6], label[6]);
+    ASSERT_LT(acted, train.size());
+    EXPECT_EQ(train[acted]["action"], row["action"]) << "the training label is the clean action";
+    ++acted;
+  }
+  EXPECT_EQ(acted, train.size());
+  // Resuming with other noise (or none) is refused.
+  ex::CollectOptions other = o;
+  other.dart_sigma_m = 0;
+  other.dart_sigma_rad = 0;
+  EXPECT_THROW(ex::run_collect(other), std::runtime_error);
+  other = o;
+  other.dart_sigma_m = 0.003;
+  EXPECT_THROW(ex::run_collect(other), std::runtime_error);
+  fs::remove_all(o.out_dir);
 }

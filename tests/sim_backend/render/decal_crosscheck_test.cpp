@@ -11,7 +11,7 @@
 #include "spacevla/anchor_server/engine.hpp"
 #include "spacevla/projection/asset_catalog.hpp"
 #include "spacevla/projection/overlay.hpp"
-#include "spacevla/sim_backend/expert_rollout.hpp"
+#include "spacevla/loop/episode_runner.hpp"
 #include "spacevla/sim_backend/renderer.hpp"
 #include "spacevla/wire/convert.hpp"
 
@@ -203,7 +203,10 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
     object_pose->set_object_id("object");
     pj::Vector3d anchors_world[2];
     double radii[2];
-    sb::rollout_expert(sim, config, expert, 400, [&](const sb::ExpertStep& step) {
+    loop::ExpertSource expert_source(expert);
+    loop::RunOptions run;
+    run.max_steps = 400;
+    loop::EpisodeRunner(sim, nullptr).run(config, expert_source, run, [&](const loop::StepRecord& step) {
       const sb::SimObservation& obs = step.obs;
       const sb::EpisodeInfo& e = sim.episode();
       if (obs.step_index == 0) {  // the scene the anchor server holds: table + object, no robot

@@ -1,8 +1,10 @@
-#include "spacevla/sim_backend/label_motion.hpp"
+#include "spacevla/loop/label_motion.hpp"
 
 #include <algorithm>
 
-namespace spacevla::sim_backend {
+namespace spacevla::loop {
+
+using sim_backend::compose_action;
 
 LabelMotionError label_motion_error(const Eigen::Isometry3d& T_before, const Action& a, const Eigen::Isometry3d& T_after) {
   const Eigen::Isometry3d T_label = compose_action(T_before, a);
@@ -21,4 +23,4 @@ void LabelMotionTracker::add(const Eigen::Isometry3d& T_before, const Action& a,
   max_drift_m_ = std::max(max_drift_m_, (label_sum_ - (T_after.translation() - p_start_)).norm());
 }
 
-}  // namespace spacevla::sim_backend
+}  // namespace spacevla::loop

@@ -1,4 +1,4 @@
-#include "anchored_episode.hpp"
+#include "spacevla/loop/anchor_marker.hpp"
 
 #include <cstring>
 #include <stdexcept>
@@ -7,7 +7,7 @@
 #include "spacevla/sim_backend/tabletop.hpp"
 #include "spacevla/wire/convert.hpp"
 
-namespace spacevla::experiments {
+namespace spacevla::loop {
 
 namespace pj = spacevla::projection;
 namespace sb = spacevla::sim_backend;
@@ -70,7 +70,7 @@ void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& si
   end();
   const v1::CreateSceneRequest create =
       tabletop_scene_request(scene_id_, episode.object, sim.observation().T_world_object);
-  client_.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
+  client_.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create, deadline_);
   active_ = true;
 
   // The user's two clicks, as the server stores them: object-relative poses with +z the surface
@@ -86,7 +86,7 @@ void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& si
     req.set_author("expert");
     req.mutable_explicit_pose()->set_parent_object_id(parent);
     wire::to_proto(T_parent_anchor, req.mutable_explicit_pose()->mutable_t_parent_anchor());
-    return client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req);
+    return client_.call<v1::CreateAnchorRequest, v1::Anchor>("CreateAnchor", &Stub::CreateAnchor, req, deadline_);
   };
   grasp_ = create_anchor(v1::GRASP, episode.anchors.grasp_radius_m, kObjectId, episode.T_object_grasp, grasp_id_);
   const pj::Isometry3d T_world_place = pj::make_pose(episode.anchors.p_world_place, pj::Quaterniond::Identity());
@@ -96,13 +96,14 @@ void AnchorMarker::begin(const sb::EpisodeInfo& episode, const sb::Simulator& si
   first_frame_ = true;
 }
 
-void AnchorMarker::mark(const sb::SimObservation& obs, cv::Mat3b* marked, v1::RenderMasksResponse* masks) {
+void AnchorMarker::mark(const sb::SimObservation& obs, policy::TaskStage stage, cv::Mat3b* marked,
+                        v1::RenderMasksResponse* masks) {
   if (!active_) throw std::logic_error("AnchorMarker::mark before begin");
-  if (obs.events.grasp_done && !post_grasp_) {
-    v1::SetStageRequest stage;
-    stage.set_scene_id(scene_id_);
-    stage.set_stage(v1::POST_GRASP);
-    client_.call<v1::SetStageRequest, v1::Scene>("SetStage", &Stub::SetStage, stage);
+  if (stage == policy::TaskStage::kPostGrasp && !post_grasp_) {
+    v1::SetStageRequest set_stage;
+    set_stage.set_scene_id(scene_id_);
+    set_stage.set_stage(v1::POST_GRASP);
+    client_.call<v1::SetStageRequest, v1::Scene>("SetStage", &Stub::SetStage, set_stage, deadline_);
     post_grasp_ = true;
   }
   const cv::Mat3b& rgb = obs.frame.rgb;
@@ -124,7 +125,8 @@ void AnchorMarker::mark(const sb::SimObservation& obs, cv::Mat3b* marked, v1::Re
   }
   request_.set_recapture_fixed(first_frame_);   // FIXED masks: captured on the episode's first frame
   first_frame_ = false;
-  *masks = client_.call<v1::RenderMasksRequest, v1::RenderMasksResponse>("RenderMasks", &Stub::RenderMasks, request_);
+  *masks = client_.call<v1::RenderMasksRequest, v1::RenderMasksResponse>("RenderMasks", &Stub::RenderMasks, request_,
+                                                                      deadline_);
   const std::string& pixels = masks->composited().data();
   if (pixels.size() != rgb.total() * 3) {
     throw std::runtime_error("RenderMasks returned a " + std::to_string(pixels.size()) + "-byte frame, expected " +
@@ -140,28 +142,10 @@ void AnchorMarker::end() {
   v1::DeleteSceneRequest del;
   del.set_scene_id(scene_id_);
   try {
-    client_.call<v1::DeleteSceneRequest, v1::DeleteSceneResponse>("DeleteScene", &Stub::DeleteScene, del);
+    client_.call<v1::DeleteSceneRequest, v1::DeleteSceneResponse>("DeleteScene", &Stub::DeleteScene, del, deadline_);
   } catch (const RpcError& e) {
     if (e.code != grpc::StatusCode::NOT_FOUND) throw;
   }
 }
 
-RolloutResult run_expert_episode(sb::Simulator& sim, const sb::EpisodeConfig& config, AnchorMarker* marker,
-                                 const sb::ExpertConfig& expert_config, int max_steps,
-                                 const std::function<void(const StepRecord&)>& on_step) {
-  cv::Mat3b marked;
-  v1::RenderMasksResponse masks;
-  sb::EpisodeConfig marked_config = config;
-  if (marker != nullptr) marked_config.want_depth = true;  // the arm hides the marks behind it
-  return sb::rollout_expert(sim, marked_config, expert_config, max_steps, [&](const sb::ExpertStep& step) {
-    if (!marker) {
-      marked = step.obs.frame.rgb;
-    } else {
-      if (step.obs.step_index == 0) marker->begin(sim.episode(), sim);
-      marker->mark(step.obs, &marked, &masks);
-    }
-    on_step(StepRecord{step.obs, marked, masks, step.action, step.has_action, step.expert_phase});
-  });
-}
-
-}  // namespace spacevla::experiments
+}  // namespace spacevla::loop

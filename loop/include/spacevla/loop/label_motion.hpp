@@ -14,7 +14,9 @@
 
 #include "spacevla/sim_backend/cartesian_controller.hpp"
 
-namespace spacevla::sim_backend {
+namespace spacevla::loop {
+
+using sim_backend::Action;
 
 struct LabelMotionError {
   double translation_m = 0;
@@ -40,4 +42,4 @@ class LabelMotionTracker {
   double max_drift_m_ = 0;
 };
 
-}  // namespace spacevla::sim_backend
+}  // namespace spacevla::loop

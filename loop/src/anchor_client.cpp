@@ -1,8 +1,8 @@
-#include "anchor_client.hpp"
+#include "spacevla/loop/anchor_client.hpp"
 
 #include "spacevla/wire/status_name.hpp"
 
-namespace spacevla::experiments {
+namespace spacevla::loop {
 
 std::string RpcError::code_name(grpc::StatusCode code) { return wire::status_code_name(code); }
 
@@ -15,9 +15,9 @@ AnchorClient::AnchorClient(const std::string& address, std::string token, std::c
   stub_ = v1::AnchorService::NewStub(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
 }
 
-void AnchorClient::prepare(grpc::ClientContext* context) const {
-  context->set_deadline(std::chrono::system_clock::now() + deadline_);
+void AnchorClient::prepare(grpc::ClientContext* context, std::chrono::milliseconds deadline) const {
+  context->set_deadline(std::chrono::system_clock::now() + (deadline.count() > 0 ? deadline : deadline_));
   if (!token_.empty()) context->AddMetadata("authorization", "Bearer " + token_);
 }
 
-}  // namespace spacevla::experiments
+}  // namespace spacevla::loop

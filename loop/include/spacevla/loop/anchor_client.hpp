@@ -13,7 +13,7 @@
 #include "spacevla/anchor_server/engine.hpp"
 #include "spacevla/v1/anchor.grpc.pb.h"
 
-namespace spacevla::experiments {
+namespace spacevla::loop {
 
 class RpcError : public std::runtime_error {
  public:
@@ -35,22 +35,25 @@ class AnchorClient {
   explicit AnchorClient(anchor_server::AnchorEngine& engine) : engine_(&engine) {}
 
   // Calls stub method `fn` (or, in process, the engine's method of the same name); throws RpcError
-  // on failure.
+  // on failure. `deadline` > 0 replaces the client's for this call (the episode runner's per-call
+  // mark deadline); in process there is no transport to wait on and it does not apply.
   template <typename Request, typename Response, typename Fn>
-  Response call(const char* method, Fn fn, const Request& req) {
+  Response call(const char* method, Fn fn, const Request& req, std::chrono::milliseconds deadline = {}) {
     Response resp;
     grpc::Status status;
     if (engine_ != nullptr) {
       status = invoke(*engine_, req, &resp);
     } else {
       grpc::ClientContext context;
-      prepare(&context);
+      prepare(&context, deadline);
       status = (stub_.get()->*fn)(&context, req, &resp);
     }
     if (!status.ok()) throw RpcError(method, status);
     return resp;
   }
-  void prepare(grpc::ClientContext* context) const;
+  // The deadline (`deadline` > 0, else the client's) and the bearer token.
+  void prepare(grpc::ClientContext* context, std::chrono::milliseconds deadline = {}) const;
+  bool in_process() const { return engine_ != nullptr; }
 
  private:
   // The engine method for each request type (the RPCs and the engine share names and signatures).
@@ -80,4 +83,4 @@ class AnchorClient {
   std::chrono::milliseconds deadline_{0};
 };
 
-}  // namespace spacevla::experiments
+}  // namespace spacevla::loop

@@ -1,16 +1,15 @@
-// Runs simulated expert episodes with their anchors on an anchor server, the way the product runs a
-// policy: at every control step the server re-projects the stored 3D anchors through the current
-// camera (with occlusion) and composites green (grasp) / blue (place) masks into the frame.
+// Keeps one anchor-server scene in step with one Simulator episode, the way the product marks a
+// policy's frames: at every control step the server re-projects the stored 3D anchors through the
+// current camera (with occlusion) and composites green (grasp) / blue (place) masks into the frame.
 //
-//   AnchorMarker     keeps one anchor-server scene in step with one Simulator episode: creates the
-//                    scene (table + the episode's object) and the two anchors, object-relative (the
-//                    grasp anchor on the object at the affordance's grasp site, +z its approach; the
-//                    place anchor on the table), then marks each observation. When the task monitor
-//                    reports the grasp done it sets the scene's stage to POST_GRASP, so the server
-//                    retires the grasp anchor and later frames carry only the place mask (paper §3.1).
-//   run_expert_episode
-//                    the expert's episode loop (sim_backend/expert_rollout.hpp) with every
-//                    observation marked, calling back with it, its marked frame and the action taken.
+//   AnchorMarker     creates the scene (table + the episode's object) and the two anchors,
+//                    object-relative (the grasp anchor on the object at the affordance's grasp site,
+//                    +z its approach; the place anchor on the table), then marks each observation.
+//                    When the episode runner's stage turns POST_GRASP (the task monitor reported the
+//                    grasp done) it sets the scene's stage, so the server retires the grasp anchor and
+//                    later frames carry only the place mask (paper §3.1).
+// The episode runner (episode_runner.hpp) drives it: begin after the reset, mark before every act,
+// end after the episode.
 #pragma once
 
 #include <functional>
@@ -18,11 +17,11 @@
 
 #include <opencv2/core.hpp>
 
-#include "anchor_client.hpp"
-#include "spacevla/sim_backend/expert_rollout.hpp"
+#include "spacevla/loop/anchor_client.hpp"
+#include "spacevla/policy/policy_input.hpp"
 #include "spacevla/sim_backend/simulator.hpp"
 
-namespace spacevla::experiments {
+namespace spacevla::loop {
 
 // The instructions of docs/DESIGN.md §6: with anchors, and for the no-anchor baseline.
 inline constexpr const char* kAnchorInstruction =
@@ -61,14 +60,19 @@ class AnchorMarker {
     grasp_id_ = std::move(grasp_id);
     place_id_ = std::move(place_id);
   }
-  // Marks one observation into `marked` (RGB, the frame's size); on the step the grasp completes
-  // first moves the scene to POST_GRASP. `masks` receives the server's per-anchor mask annotations.
+  // Marks one observation into `marked` (RGB, the frame's size); when `stage` first is POST_GRASP it
+  // first moves the scene there (the stage only moves forward within an episode). `masks` receives
+  // the server's per-anchor mask annotations. Throws RpcError (or std::runtime_error for a reply of
+  // the wrong size).
   // When the observation carries depth (EpisodeConfig::want_depth) it goes with the request, so the
   // robot arm and gripper hide the marks behind them (the server's ray scene holds only the table and
   // the object).
-  void mark(const sim_backend::SimObservation& obs, cv::Mat3b* marked, v1::RenderMasksResponse* masks);
+  void mark(const sim_backend::SimObservation& obs, policy::TaskStage stage, cv::Mat3b* marked,
+            v1::RenderMasksResponse* masks);
   // Deletes the scene (and its anchors). Safe to call twice.
   void end();
+  // The deadline of every call this marker makes over gRPC (0: the client's own).
+  void set_call_deadline(std::chrono::milliseconds deadline) { deadline_ = deadline; }
 
   const v1::Anchor& grasp_anchor() const { return grasp_; }
   const v1::Anchor& place_anchor() const { return place_; }
@@ -86,26 +90,7 @@ class AnchorMarker {
   bool active_ = false;
   bool post_grasp_ = false;
   bool first_frame_ = true;
+  std::chrono::milliseconds deadline_{0};
 };
 
-// One control step as the callback sees it: the simulator's step (expert_rollout.hpp) plus the
-// marked frame and the server's mask annotations (empty without a marker).
-struct StepRecord {
-  const sim_backend::SimObservation& obs;
-  const cv::Mat3b& marked;
-  const v1::RenderMasksResponse& masks;
-  sim_backend::Action action{};
-  bool has_action = false;
-  const char* expert_phase = "";
-};
-
-using RolloutResult = sim_backend::ExpertRolloutResult;
-
-// sim_backend::rollout_expert with every observation marked: marker->begin after the reset, then
-// mark before each callback. With a marker the episode renders depth too (want_depth), for occlusion. marker == nullptr: the no-anchor baseline (frames unmarked, masks
-// empty). The marker's scene is left in place (end() it, or reuse the marker: begin() replaces it).
-RolloutResult run_expert_episode(sim_backend::Simulator& sim, const sim_backend::EpisodeConfig& config,
-                                 AnchorMarker* marker, const sim_backend::ExpertConfig& expert_config,
-                                 int max_steps, const std::function<void(const StepRecord&)>& on_step);
-
-}  // namespace spacevla::experiments
+}  // namespace spacevla::loop
