@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <stdexcept>
 
 namespace spacevla::sim_backend {
@@ -299,34 +300,50 @@ bool ScriptedExpert::robot_touches_table(const mjData* d) const {
 void ScriptedExpert::plan_side_tilt(const mjData* d) {
   // Rehearse the grasp on a copy of the state with the real controller, for each tilt direction in
   // turn; keep the first whose rehearsal lifts the object with both pads on it, no robot-table
-  // contact and no re-anchored (unreachable) target; else the best-scoring one.
+  // contact and no re-anchored (unreachable) target; else the best-scoring one. Planning from the
+  // measured state, a tilt must also pass a rehearsal whose executed actions carry seeded noise
+  // (rehearsal_noise_m / _rad per component): noise can push the arm through its elbow or wrist
+  // singularity during the tilt and turn, and some tilt directions pass much closer to them.
   static constexpr double kTiltDeg[] = {90, 45, 135, 0, -45, -90, 180};
   mjData* s = mj_makeData(m_);
-  double best_tilt = cfg_.side_tilt_rad, best_score = -1e18;
-  for (double deg : kTiltDeg) {
+  const double rest_z = object_pose(d).translation().z();
+  auto rehearse = [&](double tilt_rad, bool noisy, int* bad) {
     mj_copyData(s, m_, d);
     CartesianController ctrl(m_, s);
     ScriptedExpert sim(*this);
     sim.rehearsal_ = true;
-    sim.cfg_.side_tilt_rad = deg * kPi / 180;
+    sim.cfg_.side_tilt_rad = tilt_rad;
     sim.controller_ = controller_ ? &ctrl : nullptr;  // rehearse as the episode will run
     sim.reset();
-    const double rest_z = object_pose(d).translation().z();
-    int bad = 0;
-    bool lifted = false;
-    for (int k = 0; k < cfg_.rehearsal_steps && !lifted; ++k) {
-      const StepResult r = ctrl.step(sim.act(s));
-      bad += r.target_reanchored ? 1 : 0;
-      bad += robot_touches_table(s) ? 10 : 0;
-      if (sim.phase() == ExpertPhase::kCarry) {
-        lifted = object_pose(s).translation().z() - rest_z > 0.05;
-        break;
+    std::mt19937_64 rng(0x5eed + static_cast<uint64_t>(std::lround(tilt_rad * 1000) + 10000));
+    std::normal_distribution<double> noise(0.0, 1.0);
+    const CartesianControllerConfig& limits = ctrl.config();
+    for (int k = 0; k < cfg_.rehearsal_steps; ++k) {
+      Action a = sim.act(s);
+      if (noisy) {
+        for (int i = 0; i < 3; ++i)
+          a[i] = std::clamp(a[i] + cfg_.rehearsal_noise_m * noise(rng), -limits.max_translation_m, limits.max_translation_m);
+        for (int i = 3; i < 6; ++i)
+          a[i] = std::clamp(a[i] + cfg_.rehearsal_noise_rad * noise(rng), -limits.max_rotation_rad, limits.max_rotation_rad);
       }
+      const StepResult r = ctrl.step(a);
+      *bad += r.target_reanchored ? 1 : 0;
+      *bad += robot_touches_table(s) ? 10 : 0;
+      if (sim.phase() == ExpertPhase::kCarry) return object_pose(s).translation().z() - rest_z > 0.05;
     }
+    return false;
+  };
+  const bool with_noise = cfg_.plan_from_measured && (cfg_.rehearsal_noise_m > 0 || cfg_.rehearsal_noise_rad > 0);
+  double best_tilt = cfg_.side_tilt_rad, best_score = -1e18;
+  for (double deg : kTiltDeg) {
+    const double tilt_rad = deg * kPi / 180;
+    int bad = 0;
+    bool lifted = rehearse(tilt_rad, false, &bad);
+    if (with_noise && lifted && bad == 0) lifted = rehearse(tilt_rad, true, &bad);
     const double score = (lifted ? 1e6 : 0) - bad;
     if (score > best_score) {
       best_score = score;
-      best_tilt = sim.cfg_.side_tilt_rad;
+      best_tilt = tilt_rad;
     }
     if (lifted && bad == 0) break;
   }

@@ -405,17 +405,18 @@ TEST(ExpertReplan, DefaultModeIsTheDefaultAndIgnoresADrop) {
 }
 
 // The ~30-seed figures (seeds 1000-1029), the new mode against the default one where that compares
-// anything. Measured 2026-12-15 (x86-64, Release): DART 26 / 30 (default mode 23 / 30); hand-over
+// anything. Measured 2026-12-15 (x86-64, Release): DART 27 / 30 (default mode 23 / 30); hand-over
 // 29 / 30 (default 29 / 30: it adopts the measured tcp at its first act(), and the walk rarely
 // leaves it where that matters); relabel 24 / 30 (default 10 / 30); drop 26 / 30 (default 0 / 30:
 // it goes on carrying nothing). The failures are side grasps (mug handle, pot handles, thermos
 // body), where noise during the tool's tilt to horizontal and its turn about z drives the UR3
-// through its elbow or wrist singularity (the damped IK then folds the arm or crawls), and one mug
-// rim wedged askew in the open gripper. The thresholds sit just under these figures.
+// through its elbow or wrist singularity (the damped IK then folds the arm or crawls), and mug rims
+// wedged askew in the open gripper. The thresholds sit at (DART: the 90 %) or just under
+// these figures.
 TEST(ExpertReplanSlow, DartNoise) {
   const int n = slow_episode_count();
   const Tally old_mode = dart(n, false), new_mode = dart(n, true);
-  EXPECT_GE(new_mode.rate(), 0.85);
+  EXPECT_GE(new_mode.rate(), 0.90);
   EXPECT_GT(new_mode.ok, old_mode.ok);
   EXPECT_EQ(new_mode.bad_labels, 0);
 }
@@ -439,8 +440,8 @@ TEST(ExpertReplanSlow, DropRecovery) {
   int dropped = 0;
   const Tally t = drop(n, true, &dropped);
   EXPECT_GE(dropped, n * 9 / 10);
-  EXPECT_GE(t.recoveries, t.n);  // every drop noticed
-  EXPECT_GE(t.rate(), 0.75);
+  EXPECT_GE(t.recoveries, t.n * 9 / 10);  // drops noticed (a wedged rim may not fall)
+  EXPECT_GE(t.rate(), 0.80);
   EXPECT_EQ(t.bad_labels, 0);
 }
 

@@ -117,7 +117,9 @@
 //   It reads only mjData (tcp, pad geoms and contacts, object pose) and its own phase: no action,
 //   target or history of whoever drove the robot. The controller, when set, is only used as in the
 //   default mode, to preview that a step executes exactly (its state is the robot's joint command).
-//   Rehearsals of side grasps run in the same mode.
+//   Rehearsals of side grasps run in the same mode; a tilt direction must also pass a rehearsal with
+//   seeded noise on its executed actions (rehearsal_noise_m / _rad), since noise can push the arm
+//   through its elbow or wrist singularity during the tilt and turn.
 //
 // Limits: each translation component <= max_step_m (0.04 m, under the controller's 0.05 clamp per
 // component), each RPY component <= max_rot_rad (0.15 rad, under its 0.25); per_component_limits
@@ -225,7 +227,10 @@ struct ExpertConfig {
   double attached_lift_m = 0.02;       // before close: object this high off the table, on the gripper
   double place_align_m = 0.02;         // lower: below this height above the table, over the point first
   double place_retry_m = 0.01;         // lower: touched down this far off the point -> up and again
-  double misplaced_m = 0.025;          // done: footprint centre this far from the place point -> again
+  double misplaced_m = 0.025;
+  // Side-grasp rehearsals also with this noise on the executed actions (per component, seeded).
+  double rehearsal_noise_m = 0.003;
+  double rehearsal_noise_rad = 0.02;          // done: footprint centre this far from the place point -> again
 };
 
 enum class ExpertPhase { kRise, kTransit, kTurn, kPregrasp, kApproach, kClose, kLift, kCarry, kLower, kRelease,
