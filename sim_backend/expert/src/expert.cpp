@@ -694,8 +694,9 @@ Action ScriptedExpert::act_measured(const mjData* d) {
   // Turns about the world z axis (top-down transit, side grasps' turn, the carry), which can reach
   // 180 deg: from a measured pose that is a little tilted (noise, another actor), the geodesic to a
   // goal nearly 180 deg away has an ill-conditioned axis, far from vertical, and a step along it
-  // tilts the tool (seed 1016 under DART noise: the wrist tilted up and folded). Step towards the
-  // goal turned back about world z to one step's turn from here, so the axis stays near vertical.
+  // tilts the tool (seeds 1022, 1028, 1029 under DART noise: side grasps whose turn tilted the tool
+  // up and stalled in transit). Step towards the goal turned back about world z to one step's turn
+  // from here, so the axis stays near vertical.
   auto yaw_step_goal = [&](const Matrix3d& R_goal) {
     const Matrix3d R_rel = R_goal * R_meas.transpose();
     const double yaw = std::atan2(R_rel(1, 0), R_rel(0, 0));
