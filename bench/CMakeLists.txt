@@ -28,3 +28,6 @@ add_dependencies(bench_xr sim_headset)
 
 add_executable(bench_policy bench_policy.cpp)
 target_link_libraries(bench_policy PRIVATE spacevla_policy spacevla_projection nlohmann_json::nlohmann_json)
+
+add_executable(bench_tinyvla bench_tinyvla.cpp)
+target_link_libraries(bench_tinyvla PRIVATE spacevla_tinyvla nlohmann_json::nlohmann_json)

@@ -223,6 +223,9 @@ class Worker {
     config.height = options_.height;
     sb::ExpertConfig expert;
     expert.max_step_m = options_.expert_step_m;
+    // With DART noise the executed motion is not the expert's: it must re-plan from the measured state
+    // every step, so that each recorded (clean) action is its correction from where the robot is.
+    expert.plan_from_measured = dart_enabled(options_);
     loop::ExpertSource expert_source(expert);
     loop::RunOptions run;
     run.max_steps = options_.max_steps;

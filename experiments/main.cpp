@@ -10,6 +10,7 @@
 #include "anchors_cli.hpp"
 #include "collect.hpp"
 #include "demo.hpp"
+#include "train.hpp"
 
 int main(int argc, char** argv) {
   using namespace spacevla::experiments;
@@ -128,6 +129,50 @@ int main(int argc, char** argv) {
     }
   });
 
+  TrainCommandOptions train;
+  int train_exit = 0;
+  CLI::App* train_cmd = app.add_subcommand(
+      "train",
+      "train tinyvla (SpaceVLA's small VLA, libtorch on the CPU) on a `spacevla collect` dataset: marked frame + "
+      "instruction + robot state -> a chunk of future 7-DoF actions in OpenVLA's 256-bin tokenization. Writes --out: "
+      "best/ and last/ checkpoints (policy_server --backend tinyvla --checkpoint DIR), training.json, loss_curve.png");
+  train_cmd->add_option("--data", train.data_dir, "dataset folder written by spacevla collect")->required();
+  train_cmd->add_option("--out", train.out_dir, "output folder")->capture_default_str();
+  train_cmd->add_option("--epochs", train.train.epochs, "passes over the training split at most")->capture_default_str();
+  train_cmd->add_option("--budget-min", train.train.budget_minutes,
+                        "wall-clock budget in minutes (0: none); the learning-rate decay is planned to end with it")
+      ->capture_default_str();
+  train_cmd->add_option("--seed", train.train.seed, "initialisation, shuffling and augmentation seed")->capture_default_str();
+  train_cmd->add_option("--threads", train.threads, "intra-op threads")->capture_default_str();
+  train_cmd->add_option("--batch", train.train.batch, "batch size")->capture_default_str();
+  train_cmd->add_option("--lr", train.train.learning_rate, "initial learning rate (AdamW, cosine decay)")->capture_default_str();
+  train_cmd->add_option("--image-size", train.model.image_size, "network input side, pixels (frames are area-averaged down)")
+      ->capture_default_str();
+  train_cmd->add_option("--chunk", train.model.chunk, "future actions predicted per step")->capture_default_str();
+  train_cmd->add_option("--keypoints", train.model.keypoints, "spatial-softmax keypoints")->capture_default_str();
+  train_cmd->add_option("--shift-px", train.train.shift_px, "random-shift augmentation, +- pixels at the input size")
+      ->capture_default_str();
+  train_cmd->add_option("--init", train.init_dir, "start from this checkpoint folder's weights (same network and data)");
+  train_cmd->add_option("--eval-episodes", train.eval_episodes,
+                        "closed-loop episodes (the val split's seeds) after the demonstrations' epochs and after each DAgger "
+                        "round; the best checkpoint is then chosen by their full-task success")->capture_default_str();
+  train_cmd->add_option("--dagger-rounds", train.dagger_rounds,
+                        "DAgger rounds: roll the policy out on fresh seeds, the expert labels every visited state, retrain")
+      ->capture_default_str();
+  train_cmd->add_option("--dagger-episodes", train.dagger_episodes, "rollouts per DAgger round")->capture_default_str();
+  train_cmd->add_option("--dagger-epochs", train.dagger_epochs, "epochs after each DAgger round")->capture_default_str();
+  train_cmd->add_option("--dagger-max-steps", train.dagger_max_steps, "control steps per DAgger rollout at most")
+      ->capture_default_str();
+  train_cmd->add_option("--workers", train.workers, "closed-loop episodes in parallel")->capture_default_str();
+  train_cmd->add_option("--assets", train.assets_dir, "asset folder (closed-loop runs)");
+  bool no_proprio = false;
+  train_cmd->add_flag("--no-proprio", no_proprio, "image and instruction only (no TCP pose / gripper input)");
+  train_cmd->add_flag("--quiet", train.quiet, "no progress line");
+  train_cmd->callback([&] {
+    train.model.use_proprio = !no_proprio;
+    train_exit = run_train(train);
+  });
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -139,5 +184,5 @@ int main(int argc, char** argv) {
     std::cerr << "spacevla: " << e.what() << std::endl;
     return 1;
   }
-  return 0;
+  return train_exit;
 }

@@ -261,6 +261,15 @@ EpochRecord Trainer::validate() {
   return r;
 }
 
+void Trainer::load_weights(const Checkpoint& ck) {
+  const auto mine = config_to_json(config_), theirs = config_to_json(ck.config);
+  if (mine != theirs)
+    throw std::invalid_argument("--init: the checkpoint's network " + theirs.dump() + " differs from this one " + mine.dump());
+  torch::NoGradGuard no_grad;
+  auto src = ck.net->named_parameters();
+  for (auto& p : net_->named_parameters()) p.value().copy_(src[p.key()]);
+}
+
 Checkpoint Trainer::checkpoint() const {
   Checkpoint ck;
   ck.config = config_;

@@ -77,6 +77,10 @@ class Trainer {
   void add_episode(EpisodeFrames episode);
   void set_round(int round) { round_ = round; }
 
+  // Starts from `checkpoint`'s weights (fine-tuning, or going on after an earlier run). Throws
+  // std::invalid_argument when its network's shape differs (config or vocabulary size).
+  void load_weights(const Checkpoint& checkpoint);
+
   EpochRecord validate();
   // A checkpoint of the current weights (shares the network: copy before training on).
   Checkpoint checkpoint() const;

@@ -1,0 +1,101 @@
+// tinyvla's cost on this machine: training samples/s and the minutes one epoch of a paper-sized
+// dataset (120 demonstrations, ~16.6 k frames) takes at each input size, and one step's inference
+// against the loop's 100 ms budget at 10 Hz. Baseline in the same run: the 96² network the first
+// outside probe used (docs/DESIGN.md §8); ratios are what to compare across machines.
+//
+//   bench_tinyvla [train_steps] [threads]    (default 20 steps of batch 64, 2 threads)
+#include <chrono>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "spacevla/tinyvla/checkpoint.hpp"
+#include "spacevla/tinyvla/model.hpp"
+#include "spacevla/tinyvla/tinyvla_policy.hpp"
+
+using namespace spacevla::tinyvla;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr int kPaperFrames = 16628;  // the 120-episode training split of the 200-episode static dataset
+
+double train_samples_per_s(const TinyVlaConfig& config, int steps, int batch) {
+  TinyVlaNet net(config);
+  torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(1e-3));
+  auto images = torch::rand({batch, 3, config.image_size, config.image_size});
+  auto proprio = torch::randn({batch, kProprioDims});
+  auto words = torch::randint(2, config.vocab_size, {batch, 32}, torch::kInt64);
+  auto targets = gaussian_bin_targets(torch::rand({batch, config.chunk, kActionDims}) * 2 - 1, 1.5);
+  auto step = [&] {
+    auto loss = -(targets * torch::log_softmax(net->forward(images, proprio, words), -1)).sum(-1).mean();
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+  };
+  for (int i = 0; i < 3; ++i) step();  // warm-up
+  const auto t0 = Clock::now();
+  for (int i = 0; i < steps; ++i) step();
+  return double(steps) * batch / std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+double inference_ms(const TinyVlaConfig& config, int iterations) {
+  Checkpoint ck;
+  ck.config = config;
+  ck.vocab.add("pick up the object by the green region and place it on the blue region");
+  ck.config.vocab_size = ck.vocab.size();
+  ck.unnorm_key = "bench";
+  nlohmann::json action = {{"q01", {-1, -1, -1, -1, -1, -1, 0}}, {"q99", {1, 1, 1, 1, 1, 1, 1}},
+                           {"mean", {0, 0, 0, 0, 0, 0, 0}},    {"std", {1, 1, 1, 1, 1, 1, 1}},
+                           {"min", {-1, -1, -1, -1, -1, -1, 0}}, {"max", {1, 1, 1, 1, 1, 1, 1}},
+                           {"mask", {true, true, true, true, true, true, false}}};
+  ck.statistics_json = nlohmann::json{{"bench", {{"action", action}}}}.dump();
+  for (auto& s : ck.proprio.std) s = 1;
+  ck.net = TinyVlaNet(ck.config);
+  TinyVlaPolicyOptions po;
+  po.threads = 0;  // keep the process's setting
+  TinyVlaPolicy policy(std::move(ck), po);
+  spacevla::policy::PolicyInput in;
+  in.rgb_marked = cv::Mat3b(224, 224, cv::Vec3b(120, 90, 60));
+  in.instruction = "Pick up the object by the green region and place it on the blue region.";
+  in.robot = spacevla::policy::RobotState{};
+  in.episode_id = "bench";
+  for (int i = 0; i < 5; ++i) {
+    in.step_index = i;
+    policy.predict(in);
+  }
+  const auto t0 = Clock::now();
+  for (int i = 0; i < iterations; ++i) {
+    in.step_index = 5 + i;
+    policy.predict(in);
+  }
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / iterations;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int steps = argc > 1 ? std::max(3, std::atoi(argv[1])) : 20;
+  const int threads = argc > 2 ? std::max(1, std::atoi(argv[2])) : 2;
+  torch::set_num_threads(threads);
+  torch::manual_seed(0);
+  nlohmann::json rows = nlohmann::json::array();
+  double baseline = 0;
+  for (int size : {96, 128}) {
+    TinyVlaConfig c;
+    c.image_size = size;
+    c.vocab_size = 20;
+    const double sps = train_samples_per_s(c, steps, 64);
+    if (size == 96) baseline = sps;
+    const double ms = inference_ms(c, 50);
+    rows.push_back({{"image_size", size},
+                    {"train_samples_per_s", sps},
+                    {"minutes_per_epoch_120_demos", kPaperFrames / sps / 60.0},
+                    {"ratio_samples_per_s_vs_96", baseline > 0 ? sps / baseline : 1.0},
+                    {"inference_ms_per_step", ms},
+                    {"fraction_of_10hz_budget", ms / 100.0}});
+  }
+  std::cout << nlohmann::json{{"bench", "bench_tinyvla"}, {"threads", threads}, {"batch", 64},
+                              {"train_steps", steps}, {"rows", rows}}
+                   .dump(1)
+            << std::endl;
+}

@@ -1,0 +1,183 @@
+#include "closed_loop.hpp"
+
+#include <atomic>
+#include <filesystem>
+#include <unistd.h>
+#include <mutex>
+#include <thread>
+
+#include "spacevla/anchor_server/engine.hpp"
+#include "spacevla/loop/action_source.hpp"
+#include "spacevla/loop/anchor_client.hpp"
+#include "spacevla/loop/episode_runner.hpp"
+#include "spacevla/tinyvla/features.hpp"
+
+namespace spacevla::experiments {
+namespace fs = std::filesystem;
+
+int ClosedLoopSummary::full_successes() const {
+  int n = 0;
+  for (const auto& e : episodes) n += e.full_success ? 1 : 0;
+  return n;
+}
+int ClosedLoopSummary::grasp_successes() const {
+  int n = 0;
+  for (const auto& e : episodes) n += e.grasp_success ? 1 : 0;
+  return n;
+}
+double ClosedLoopSummary::success_rate() const {
+  return episodes.empty() ? 0.0 : double(full_successes()) / double(episodes.size());
+}
+
+namespace {
+
+// Runs every seed of `options` on `workers` threads; `episode(i, runner, policy, record)` does one.
+struct Pool {
+  const ClosedLoopOptions& options;
+  std::unique_ptr<anchor_server::AnchorEngine> engine;
+  std::string db_path;
+
+  explicit Pool(const ClosedLoopOptions& o) : options(o) {
+    if (!o.anchors) return;
+    db_path = (fs::temp_directory_path() / ("spacevla_closed_loop_" + std::to_string(::getpid()) + "_" +
+                                            std::to_string(reinterpret_cast<std::uintptr_t>(this)) + ".db"))
+                  .string();
+    anchor_server::EngineOptions eo;
+    eo.db_path = db_path;
+    eo.assets_dir = o.assets_dir;
+    engine = std::make_unique<anchor_server::AnchorEngine>(eo);
+  }
+  ~Pool() {
+    engine.reset();
+    if (!db_path.empty())
+      for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(db_path + suffix);
+  }
+
+  template <typename Fn>
+  void run(const PolicyFactory& make_policy, Fn&& one) {
+    std::atomic<std::size_t> next{0};
+    std::mutex error_mutex;
+    std::exception_ptr error;
+    auto work = [&](int id) {
+      try {
+        sim_backend::SimOptions so;
+        so.assets_dir = options.assets_dir;
+        sim_backend::Simulator sim(so);
+        std::unique_ptr<loop::AnchorClient> client;
+        std::unique_ptr<loop::AnchorMarker> marker;
+        if (engine) {
+          client = std::make_unique<loop::AnchorClient>(*engine);
+          marker = std::make_unique<loop::AnchorMarker>(
+              *client, "closed_loop_" + std::to_string(::getpid()) + "_w" + std::to_string(id), options.marker);
+        }
+        loop::EpisodeRunner runner(sim, marker.get());
+        std::unique_ptr<policy::Policy> policy = make_policy();
+        for (;;) {
+          const std::size_t i = next++;
+          if (i >= options.seeds.size()) return;
+          one(i, runner, *policy);
+        }
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+        next = options.seeds.size();
+      }
+    };
+    std::vector<std::thread> threads;
+    const int workers = std::max(1, std::min<int>(options.workers, static_cast<int>(options.seeds.size())));
+    for (int w = 0; w < workers; ++w) threads.emplace_back(work, w);
+    for (auto& t : threads) t.join();
+    if (error) std::rethrow_exception(error);
+  }
+};
+
+sim_backend::EpisodeConfig episode_config(const ClosedLoopOptions& o, uint64_t seed) {
+  sim_backend::EpisodeConfig c;
+  c.seed = seed;
+  c.camera_motion = o.camera;
+  c.width = o.width;
+  c.height = o.height;
+  return c;
+}
+
+ClosedLoopEpisode episode_record(uint64_t seed, const sim_backend::Simulator& sim, const loop::EpisodeOutcome& out,
+                                 double act_ms_sum) {
+  ClosedLoopEpisode e;
+  e.seed = seed;
+  e.object = sim.episode().object;
+  e.affordance = sim.episode().affordance;
+  e.grasp_success = out.events.grasp_success;
+  e.full_success = !out.failed() && out.events.place_success;
+  e.grasp_distance_m = out.events.grasp_distance_m;
+  e.place_distance_m = out.events.place_distance_m;
+  e.steps = out.steps;
+  e.end_reason = loop::to_string(out.reason);
+  e.message = out.message;
+  e.mean_act_ms = out.steps > 0 ? act_ms_sum / out.steps : 0;
+  return e;
+}
+
+}  // namespace
+
+ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const ClosedLoopOptions& options,
+                                  const std::function<void(const ClosedLoopEpisode&)>& on_episode) {
+  ClosedLoopSummary summary;
+  summary.episodes.resize(options.seeds.size());
+  std::mutex mutex;
+  Pool pool(options);
+  pool.run(make_policy, [&](std::size_t i, loop::EpisodeRunner& runner, policy::Policy& policy) {
+    loop::PolicySource actor(policy);
+    loop::RunOptions ro;
+    ro.max_steps = options.max_steps;
+    double act_ms = 0;
+    const auto out = runner.run(episode_config(options, options.seeds[i]), actor, ro,
+                                [&](const loop::StepRecord& r) { act_ms += r.act_ms; });
+    const ClosedLoopEpisode e = episode_record(options.seeds[i], runner.simulator(), out, act_ms);
+    std::lock_guard<std::mutex> lock(mutex);
+    summary.episodes[i] = e;
+    if (on_episode) on_episode(e);
+  });
+  return summary;
+}
+
+std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_policy, const DaggerOptions& options,
+                                                   const std::string& tag, ClosedLoopSummary* summary,
+                                                   const std::function<void(const ClosedLoopEpisode&)>& on_episode) {
+  const ClosedLoopOptions& o = options.rollout;
+  std::vector<tinyvla::EpisodeFrames> frames(o.seeds.size());
+  if (summary) summary->episodes.assign(o.seeds.size(), {});
+  std::mutex mutex;
+  Pool pool(o);
+  pool.run(make_policy, [&](std::size_t i, loop::EpisodeRunner& runner, policy::Policy& policy) {
+    loop::PolicySource actor(policy);
+    sim_backend::ExpertConfig expert_config;
+    expert_config.plan_from_measured = true;  // it labels states it did not drive to
+    loop::ExpertSource expert(expert_config);
+    loop::RunOptions ro;
+    ro.max_steps = o.max_steps;
+    ro.labeller = &expert;
+    tinyvla::EpisodeFrames ep;
+    ep.name = "dagger-" + tag + "-seed-" + std::to_string(o.seeds[i]);
+    ep.train = true;
+    cv::Mat3b small;
+    double act_ms = 0;
+    const auto out = runner.run(episode_config(o, o.seeds[i]), actor, ro, [&](const loop::StepRecord& r) {
+      act_ms += r.act_ms;
+      if (!r.has_action) return;
+      if (ep.instruction.empty()) ep.instruction = o.anchors ? loop::kAnchorInstruction : loop::kNoAnchorInstruction;
+      tinyvla::downsample_frame(r.marked, options.image_size, &small);
+      ep.images.push_back(small.clone());
+      ep.proprio.push_back(tinyvla::proprio_features(r.obs.T_world_tcp, r.obs.gripper_opening, r.stage));
+      ep.labels.push_back(r.label);
+      ep.stages.push_back(r.stage);
+    });
+    const ClosedLoopEpisode e = episode_record(o.seeds[i], runner.simulator(), out, act_ms);
+    std::lock_guard<std::mutex> lock(mutex);
+    frames[i] = std::move(ep);
+    if (summary) summary->episodes[i] = e;
+    if (on_episode) on_episode(e);
+  });
+  return frames;
+}
+
+}  // namespace spacevla::experiments

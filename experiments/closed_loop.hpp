@@ -1,0 +1,74 @@
+// Closed-loop runs of a learned policy in the simulator through the episode runner (loop/): the
+// measure that counts for a policy (offline action error says little about it, docs/DESIGN.md §8),
+// and DAgger's data source.
+//
+//   run_closed_loop   N episodes (given seeds) with the policy acting on the marked frames; per
+//                     episode the task events, distances and how it ended; workers in parallel, each
+//                     with its own Simulator, anchor marker (in process, on one shared engine) and
+//                     policy instance (stateful policies keep per-episode state).
+//   collect_dagger    the same rollouts with the privileged expert as the LABELLER (re-planning from
+//                     the measured state, never executed): every visited state becomes a training
+//                     sample labelled with the expert's action (DAgger, Ross et al. 2011).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "spacevla/loop/anchor_marker.hpp"
+#include "spacevla/policy/policy.hpp"
+#include "spacevla/sim_backend/simulator.hpp"
+#include "spacevla/tinyvla/dataset.hpp"
+
+namespace spacevla::experiments {
+
+using PolicyFactory = std::function<std::unique_ptr<policy::Policy>()>;
+
+struct ClosedLoopOptions {
+  std::vector<uint64_t> seeds;  // one episode per seed (the Simulator's episode for it)
+  sim_backend::CameraMotion camera = sim_backend::CameraMotion::kStatic;
+  int width = 224, height = 224;
+  int max_steps = 300;
+  bool anchors = true;          // false: the no-anchor baseline (unmarked frames, its instruction)
+  loop::MarkerOptions marker;
+  std::string assets_dir = sim_backend::default_assets_dir();
+  int workers = 1;
+};
+
+struct ClosedLoopEpisode {
+  uint64_t seed = 0;
+  std::string object, affordance;
+  bool grasp_success = false;
+  bool full_success = false;       // grasp + placement (the task's place_success)
+  double grasp_distance_m = -1;    // executed grasp point to the grasp-anchor centre (-1: no grasp)
+  double place_distance_m = -1;    // object centre after release to the place-anchor centre
+  int steps = 0;
+  std::string end_reason;          // loop::to_string(EndReason)
+  std::string message;
+  double mean_act_ms = 0;
+};
+
+struct ClosedLoopSummary {
+  std::vector<ClosedLoopEpisode> episodes;  // in seed order
+  int full_successes() const;
+  int grasp_successes() const;
+  double success_rate() const;
+};
+
+ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const ClosedLoopOptions& options,
+                                  const std::function<void(const ClosedLoopEpisode&)>& on_episode = {});
+
+struct DaggerOptions {
+  ClosedLoopOptions rollout;  // seeds, camera, size, steps
+  int image_size = 128;       // the frames are stored downsampled to the network's input
+};
+
+// One DAgger round: the policy acts, the expert labels. Returns one EpisodeFrames per rollout (train
+// split), named "dagger-<tag>-seed-<seed>", with `summary` (may be null) the rollouts' outcomes.
+std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_policy, const DaggerOptions& options,
+                                                   const std::string& tag, ClosedLoopSummary* summary,
+                                                   const std::function<void(const ClosedLoopEpisode&)>& on_episode = {});
+
+}  // namespace spacevla::experiments

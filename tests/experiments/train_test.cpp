@@ -1,0 +1,142 @@
+// spacevla train end to end on a tiny real dataset (4 expert episodes at 64x64 from collect): it
+// trains, validates, writes the checkpoints, training.json and the loss curve, the best checkpoint
+// loads as a policy and acts in closed loop; a broken dataset is refused naming the file, with
+// nothing written.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "closed_loop.hpp"
+#include "collect.hpp"
+#include "spacevla/tinyvla/tinyvla_policy.hpp"
+#include "train.hpp"
+
+namespace fs = std::filesystem;
+namespace ex = spacevla::experiments;
+
+namespace {
+
+const fs::path& tiny_dataset() {
+  static const fs::path dir = [] {
+    ex::CollectOptions o;
+    o.out_dir = (fs::temp_directory_path() / ("spacevla_train_test_data_" + std::to_string(::getpid()))).string();
+    o.assets_dir = SPACEVLA_ASSETS_DIR;
+    o.episodes = 4;
+    o.train_fraction = 0.5;
+    o.width = 64;
+    o.height = 64;
+    o.camera = "static";
+    o.progress = false;
+    fs::remove_all(o.out_dir);
+    ex::run_collect(o);
+    static const std::string to_remove = o.out_dir;
+    std::atexit([] { fs::remove_all(to_remove); });
+    return fs::path(o.out_dir);
+  }();
+  return dir;
+}
+
+ex::TrainCommandOptions small_train(const std::string& out) {
+  ex::TrainCommandOptions t;
+  t.data_dir = tiny_dataset().string();
+  t.out_dir = (fs::temp_directory_path() / ("spacevla_train_test_" + out + "_" + std::to_string(::getpid()))).string();
+  t.model.image_size = 32;
+  t.model.keypoints = 8;
+  t.model.chunk = 4;
+  t.model.hidden = 64;
+  t.train.epochs = 3;
+  t.train.batch = 32;
+  t.quiet = true;
+  t.assets_dir = SPACEVLA_ASSETS_DIR;
+  fs::remove_all(t.out_dir);
+  return t;
+}
+
+}  // namespace
+
+TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
+  ex::TrainCommandOptions t = small_train("ok");
+  t.eval_episodes = 1;
+  ASSERT_EQ(ex::run_train(t), 0);
+  const fs::path out(t.out_dir);
+  for (const char* f : {"best/tinyvla.json", "best/weights.pt", "last/weights.pt", "training.json", "loss_curve.png"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  std::ifstream in(out / "training.json");
+  const nlohmann::json log = nlohmann::json::parse(in);
+  ASSERT_EQ(log["epochs"].size(), 3u);
+  const auto& first = log["epochs"][0];
+  const auto& last = log["epochs"][2];
+  // It learns: the training loss falls (3 epochs over ~280 frames, same seed every run).
+  EXPECT_LT(last["train_loss"].get<double>(), first["train_loss"].get<double>());
+  for (const auto& e : log["epochs"]) {
+    EXPECT_GT(e["val_loss"].get<double>(), 0);
+    EXPECT_GE(e["grasp_error_cm"].get<double>(), 0);
+    EXPECT_GT(e["samples_per_s"].get<double>(), 0);
+  }
+  // The closed-loop check ran on the last epoch, on the val split's episode.
+  ASSERT_EQ(log["closed_loop"].size(), 1u);
+  EXPECT_EQ(log["closed_loop"][0]["episodes"].get<int>(), 1);
+  EXPECT_TRUE(last.contains("closed_loop_success"));
+
+  // The best checkpoint serves as a policy: valid actions in closed loop (whatever it achieves).
+  spacevla::tinyvla::TinyVlaPolicy policy((out / "best").string());
+  EXPECT_EQ(policy.unnorm_keys(), std::vector<std::string>{"spacevla_tabletop"});
+  ex::ClosedLoopOptions c;
+  c.seeds = {7};
+  c.width = 64;
+  c.height = 64;
+  c.max_steps = 20;
+  c.assets_dir = SPACEVLA_ASSETS_DIR;
+  const auto s = ex::run_closed_loop(
+      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((out / "best").string()); }, c);
+  ASSERT_EQ(s.episodes.size(), 1u);
+  EXPECT_EQ(s.episodes[0].end_reason, "step_limit") << s.episodes[0].message;
+  EXPECT_EQ(s.episodes[0].steps, 20);
+  fs::remove_all(out);
+}
+
+TEST(Train, DaggerRoundAddsExpertLabelledFrames) {
+  ex::TrainCommandOptions t = small_train("dagger");
+  t.train.epochs = 1;
+  t.dagger_rounds = 1;
+  t.dagger_episodes = 2;
+  t.dagger_epochs = 1;
+  t.dagger_max_steps = 15;
+  ASSERT_EQ(ex::run_train(t), 0);
+  std::ifstream in(fs::path(t.out_dir) / "training.json");
+  const nlohmann::json log = nlohmann::json::parse(in);
+  ASSERT_EQ(log["dagger"].size(), 1u);
+  EXPECT_EQ(log["dagger"][0]["frames_added"].get<int>(), 2 * 15);
+  const auto& epochs = log["epochs"];
+  ASSERT_EQ(epochs.size(), 2u);
+  EXPECT_EQ(epochs[1]["round"].get<int>(), 1);
+  EXPECT_EQ(epochs[1]["train_frames"].get<std::size_t>(), epochs[0]["train_frames"].get<std::size_t>() + 30);
+  fs::remove_all(t.out_dir);
+}
+
+TEST(Train, ABrokenDatasetIsNamedAndNothingIsWritten) {
+  const fs::path broken = fs::temp_directory_path() / ("spacevla_train_test_broken_data_" + std::to_string(::getpid()));
+  fs::remove_all(broken);
+  fs::copy(tiny_dataset(), broken, fs::copy_options::recursive);
+  fs::remove(broken / "dataset_statistics.json");
+  ex::TrainCommandOptions t = small_train("broken");
+  t.data_dir = broken.string();
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(ex::run_train(t), 2);
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("dataset_statistics.json"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(t.out_dir));
+  // A missing frame is named too.
+  fs::copy_file(tiny_dataset() / "dataset_statistics.json", broken / "dataset_statistics.json");
+  for (const auto& e : fs::directory_iterator(broken))
+    if (e.path().filename().string().rfind("episode_0001", 0) == 0) fs::remove(e.path() / "frames" / "marked" / "0003.png");
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(ex::run_train(t), 2);
+  const std::string err2 = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err2.find("0003.png"), std::string::npos) << err2;
+  EXPECT_FALSE(fs::exists(t.out_dir));
+  fs::remove_all(broken);
+}
