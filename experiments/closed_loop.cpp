@@ -100,6 +100,23 @@ sim_backend::EpisodeConfig episode_config(const ClosedLoopOptions& o, uint64_t s
   return c;
 }
 
+// The TCP against the grasp anchor over an episode.
+struct GripperTrack {
+  double closest_m = -1;
+  double first_close_m = -1;
+  void update(const sim_backend::Simulator& sim, const loop::StepRecord& r) {
+    if (r.stage != policy::TaskStage::kPreGrasp) return;
+    const Eigen::Vector3d p_grasp = r.obs.T_world_object * sim.episode().anchors.p_object_grasp;
+    const double d = (r.obs.T_world_tcp.translation() - p_grasp).norm();
+    if (closest_m < 0 || d < closest_m) closest_m = d;
+    if (first_close_m < 0 && r.has_action && r.executed[policy::kGripper] < 0.5) first_close_m = d;
+  }
+  void fill(ClosedLoopEpisode* e) const {
+    e->closest_to_grasp_m = closest_m;
+    e->first_close_from_grasp_m = first_close_m;
+  }
+};
+
 ClosedLoopEpisode episode_record(uint64_t seed, const sim_backend::Simulator& sim, const loop::EpisodeOutcome& out,
                                  double act_ms_sum) {
   ClosedLoopEpisode e;
@@ -130,9 +147,13 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
     loop::RunOptions ro;
     ro.max_steps = options.max_steps;
     double act_ms = 0;
-    const auto out = runner.run(episode_config(options, options.seeds[i]), actor, ro,
-                                [&](const loop::StepRecord& r) { act_ms += r.act_ms; });
-    const ClosedLoopEpisode e = episode_record(options.seeds[i], runner.simulator(), out, act_ms);
+    GripperTrack track;
+    const auto out = runner.run(episode_config(options, options.seeds[i]), actor, ro, [&](const loop::StepRecord& r) {
+      act_ms += r.act_ms;
+      track.update(runner.simulator(), r);
+    });
+    ClosedLoopEpisode e = episode_record(options.seeds[i], runner.simulator(), out, act_ms);
+    track.fill(&e);
     std::lock_guard<std::mutex> lock(mutex);
     summary.episodes[i] = e;
     if (on_episode) on_episode(e);
@@ -161,8 +182,10 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
     ep.train = true;
     cv::Mat3b small;
     double act_ms = 0;
+    GripperTrack track;
     const auto out = runner.run(episode_config(o, o.seeds[i]), actor, ro, [&](const loop::StepRecord& r) {
       act_ms += r.act_ms;
+      track.update(runner.simulator(), r);
       if (!r.has_action) return;
       if (ep.instruction.empty()) ep.instruction = o.anchors ? loop::kAnchorInstruction : loop::kNoAnchorInstruction;
       tinyvla::downsample_frame(r.marked, options.image_size, &small);
@@ -171,7 +194,8 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
       ep.labels.push_back(r.label);
       ep.stages.push_back(r.stage);
     });
-    const ClosedLoopEpisode e = episode_record(o.seeds[i], runner.simulator(), out, act_ms);
+    ClosedLoopEpisode e = episode_record(o.seeds[i], runner.simulator(), out, act_ms);
+    track.fill(&e);
     std::lock_guard<std::mutex> lock(mutex);
     frames[i] = std::move(ep);
     if (summary) summary->episodes[i] = e;

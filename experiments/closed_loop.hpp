@@ -44,6 +44,11 @@ struct ClosedLoopEpisode {
   bool full_success = false;       // grasp + placement (the task's place_success)
   double grasp_distance_m = -1;    // executed grasp point to the grasp-anchor centre (-1: no grasp)
   double place_distance_m = -1;    // object centre after release to the place-anchor centre
+  // Where the gripper went (docs/DESIGN.md §7's failure analysis): the TCP's closest approach to the
+  // grasp-anchor centre before the grasp, and its distance from it when the gripper was first
+  // commanded closed (-1: never).
+  double closest_to_grasp_m = -1;
+  double first_close_from_grasp_m = -1;
   int steps = 0;
   std::string end_reason;          // loop::to_string(EndReason)
   std::string message;

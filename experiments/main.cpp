@@ -4,12 +4,16 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
+#include <nlohmann/json.hpp>
 
 #include "spacevla/loop/anchor_client.hpp"
 #include "anchors_cli.hpp"
 #include "collect.hpp"
 #include "demo.hpp"
+#include "closed_loop.hpp"
+#include "spacevla/tinyvla/tinyvla_policy.hpp"
 #include "train.hpp"
 
 int main(int argc, char** argv) {
@@ -150,6 +154,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   train_cmd->add_option("--chunk", train.model.chunk, "future actions predicted per step")->capture_default_str();
   train_cmd->add_option("--keypoints", train.model.keypoints, "spatial-softmax keypoints")->capture_default_str();
+  train_cmd->add_option("--keypoint-log-temperature", train.model.keypoint_log_temperature,
+                        "initial log scale of the spatial-softmax maps (0: flat keypoint maps at the start)")
+      ->capture_default_str();
   train_cmd->add_option("--shift-px", train.train.shift_px, "random-shift augmentation, +- pixels at the input size")
       ->capture_default_str();
   train_cmd->add_option("--init", train.init_dir, "start from this checkpoint folder's weights (same network and data)");
@@ -171,6 +178,65 @@ int main(int argc, char** argv) {
   train_cmd->callback([&] {
     train.model.use_proprio = !no_proprio;
     train_exit = run_train(train);
+  });
+
+  std::string rollout_checkpoint, rollout_camera = "static", rollout_json;
+  int rollout_episodes = 10;
+  uint64_t rollout_seed = 1;
+  bool rollout_no_anchors = false;
+  ClosedLoopOptions rollout;
+  CLI::App* rollout_cmd = app.add_subcommand(
+      "rollout",
+      "closed-loop episodes of a tinyvla checkpoint in the simulator (the policy acts on the anchor-marked frames; "
+      "seeds --seed .. --seed+N-1): per episode whether it grasped and placed, the gripper's closest approach to the "
+      "grasp anchor and where it first closed; a summary line; --json writes it all");
+  rollout_cmd->add_option("--checkpoint", rollout_checkpoint, "checkpoint folder (spacevla train's best/)")->required();
+  rollout_cmd->add_option("--episodes", rollout_episodes, "episodes")->capture_default_str();
+  rollout_cmd->add_option("--seed", rollout_seed, "first episode seed")->capture_default_str();
+  rollout_cmd->add_option("--camera", rollout_camera, "static, jitter or orbit")
+      ->check(CLI::IsMember({"static", "jitter", "orbit"}))->capture_default_str();
+  rollout_cmd->add_option("--max-steps", rollout.max_steps, "control steps per episode")->capture_default_str();
+  rollout_cmd->add_option("--workers", rollout.workers, "episodes in parallel")->capture_default_str();
+  rollout_cmd->add_flag("--no-anchors", rollout_no_anchors, "unmarked frames (for a no-anchor checkpoint)");
+  rollout_cmd->add_option("--json", rollout_json, "write the per-episode results here");
+  rollout_cmd->callback([&] {
+    for (int i = 0; i < rollout_episodes; ++i) rollout.seeds.push_back(rollout_seed + static_cast<uint64_t>(i));
+    rollout.camera = spacevla::sim_backend::parse_camera_motion(rollout_camera);
+    rollout.anchors = !rollout_no_anchors;
+    rollout.assets_dir = SPACEVLA_ASSETS_DIR;
+    (void)spacevla::tinyvla::load_checkpoint(rollout_checkpoint);  // a bad folder fails here, before any episode
+    const int threads = std::max(1, 2 / std::max(1, rollout.workers));
+    const ClosedLoopSummary s = run_closed_loop(
+        [&] {
+          spacevla::tinyvla::TinyVlaPolicyOptions po;
+          po.threads = threads;
+          return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>(rollout_checkpoint, po);
+        },
+        rollout, [](const ClosedLoopEpisode& e) {
+          std::printf("seed %-6llu %-9s %-13s grasp %-3s full %-3s closest %5.1f cm  first close %5.1f cm  %3d steps  %s\n",
+                      static_cast<unsigned long long>(e.seed), e.object.c_str(), e.affordance.c_str(),
+                      e.grasp_success ? "yes" : "no", e.full_success ? "yes" : "no", 100 * e.closest_to_grasp_m,
+                      e.first_close_from_grasp_m < 0 ? -1.0 : 100 * e.first_close_from_grasp_m, e.steps,
+                      e.end_reason.c_str());
+          std::fflush(stdout);
+        });
+    std::printf("%s: full task %d/%zu, grasp %d/%zu\n", rollout_checkpoint.c_str(), s.full_successes(),
+                s.episodes.size(), s.grasp_successes(), s.episodes.size());
+    if (!rollout_json.empty()) {
+      nlohmann::json rows = nlohmann::json::array();
+      for (const auto& e : s.episodes)
+        rows.push_back({{"seed", e.seed}, {"object", e.object}, {"affordance", e.affordance},
+                        {"grasp_success", e.grasp_success}, {"full_success", e.full_success},
+                        {"grasp_distance_m", e.grasp_distance_m}, {"place_distance_m", e.place_distance_m},
+                        {"closest_to_grasp_m", e.closest_to_grasp_m},
+                        {"first_close_from_grasp_m", e.first_close_from_grasp_m}, {"steps", e.steps},
+                        {"end", e.end_reason}, {"message", e.message}});
+      std::ofstream(rollout_json) << nlohmann::json{{"checkpoint", rollout_checkpoint}, {"camera", rollout_camera},
+                                                    {"full_success", s.full_successes()},
+                                                    {"grasp_success", s.grasp_successes()}, {"episodes", rows}}
+                                         .dump(1)
+                                  << "\n";
+    }
   });
 
   try {

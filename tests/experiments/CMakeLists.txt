@@ -32,3 +32,9 @@ add_executable(train_tests train_test.cpp)
 target_link_libraries(train_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json)
 target_compile_definitions(train_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
 gtest_discover_tests(train_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS integration)
+
+# The shipped tinyvla weights (assets/policies): load, offline error, closed-loop guard.
+add_executable(shipped_policy_tests shipped_policy_test.cpp)
+target_link_libraries(shipped_policy_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_definitions(shipped_policy_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+gtest_discover_tests(shipped_policy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS integration)

@@ -14,7 +14,7 @@ json config_to_json(const TinyVlaConfig& c) {
           {"keypoints", c.keypoints},   {"chunk", c.chunk},
           {"hidden", c.hidden},         {"bin_embed", c.bin_embed},
           {"word_dim", c.word_dim},     {"vocab_size", c.vocab_size},
-          {"use_proprio", c.use_proprio}};
+          {"use_proprio", c.use_proprio},       {"keypoint_log_temperature", c.keypoint_log_temperature}};
 }
 
 TinyVlaConfig config_from_json(const json& j) {
@@ -31,6 +31,7 @@ TinyVlaConfig config_from_json(const json& j) {
     c.word_dim = j.at("word_dim").get<int>();
     c.vocab_size = j.at("vocab_size").get<int>();
     c.use_proprio = j.at("use_proprio").get<bool>();
+    c.keypoint_log_temperature = j.value("keypoint_log_temperature", 0.0);
   } catch (const json::exception& e) {
     throw std::invalid_argument(std::string("config: ") + e.what());
   }

@@ -28,7 +28,8 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   enc = conv_block(enc, c.channels2, c.channels3, 3, 1);
   encoder_ = register_module("encoder", enc);
   keypoint_conv_ = register_module("keypoint_conv", nn::Conv2d(nn::Conv2dOptions(c.channels3, c.keypoints, 1)));
-  softmax_log_temperature_ = register_parameter("softmax_log_temperature", torch::zeros({1}));
+  softmax_log_temperature_ =
+      register_parameter("softmax_log_temperature", torch::full({1}, static_cast<float>(c.keypoint_log_temperature)));
   words_ = register_module("words", nn::Embedding(nn::EmbeddingOptions(c.vocab_size, c.word_dim).padding_idx(0)));
   const int proprio_features = c.use_proprio ? 64 : 0;
   if (c.use_proprio) proprio_fc_ = register_module("proprio_fc", nn::Linear(kProprioDims, proprio_features));

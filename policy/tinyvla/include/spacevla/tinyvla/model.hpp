@@ -40,6 +40,10 @@ struct TinyVlaConfig {
   int word_dim = 16;
   int vocab_size = 2;     // instruction_vocab.hpp: 0 padding, 1 unknown, then the words
   bool use_proprio = true;
+  // Initial spatial-softmax temperature, as log(scale) on the keypoint maps. At 0 (scale 1) the maps
+  // of a fresh network are nearly flat over the 32 x 32 cells, every keypoint sits at the image centre
+  // and the image pathway learns slowly; a larger scale starts the keypoints peaked.
+  double keypoint_log_temperature = 0.0;
 };
 
 class TinyVlaNetImpl : public torch::nn::Module {
