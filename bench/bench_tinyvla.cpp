@@ -48,7 +48,8 @@ double inference_ms(const TinyVlaConfig& config, int iterations) {
                            {"mean", {0, 0, 0, 0, 0, 0, 0}},    {"std", {1, 1, 1, 1, 1, 1, 1}},
                            {"min", {-1, -1, -1, -1, -1, -1, 0}}, {"max", {1, 1, 1, 1, 1, 1, 1}},
                            {"mask", {true, true, true, true, true, true, false}}};
-  ck.statistics_json = nlohmann::json{{"bench", {{"action", action}}}}.dump();
+  ck.statistics_json =
+      nlohmann::json{{"bench", {{"action", action}, {"num_transitions", 1}, {"num_trajectories", 1}}}}.dump();
   for (auto& s : ck.proprio.std) s = 1;
   ck.net = TinyVlaNet(ck.config);
   TinyVlaPolicyOptions po;
