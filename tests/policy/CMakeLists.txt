@@ -40,3 +40,12 @@ gtest_discover_tests(policy_python_example_tests TEST_PREFIX "policy." DISCOVERY
 add_executable(policy_tinyvla_tests tinyvla_test.cpp)
 target_link_libraries(policy_tinyvla_tests PRIVATE spacevla_tinyvla GTest::gtest_main)
 gtest_discover_tests(policy_tinyvla_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS unit)
+
+# policy_server --backend tinyvla: a missing or bad checkpoint is named before it listens.
+add_test(NAME policy.server_tinyvla_needs_a_checkpoint COMMAND policy_server --backend tinyvla --listen 127.0.0.1:0)
+set_tests_properties(policy.server_tinyvla_needs_a_checkpoint PROPERTIES LABELS unit
+  PASS_REGULAR_EXPRESSION "--checkpoint: required by the tinyvla backend")
+add_test(NAME policy.server_tinyvla_names_a_bad_checkpoint
+  COMMAND policy_server --backend tinyvla --checkpoint ${CMAKE_CURRENT_BINARY_DIR}/no_such_checkpoint --listen 127.0.0.1:0)
+set_tests_properties(policy.server_tinyvla_names_a_bad_checkpoint PROPERTIES LABELS unit
+  PASS_REGULAR_EXPRESSION "no_such_checkpoint/tinyvla.json: cannot be read")
