@@ -177,15 +177,17 @@ int run_train(const TrainCommandOptions& o) {
   std::fprintf(stderr, "tinyvla: %zu parameters, %dx%d input, chunk %d\n", parameters, o.model.image_size,
                o.model.image_size, o.model.chunk);
   // The held-out episodes' seeds (closed-loop evaluation), from the manifest.
+  // ... and whether the data is marked (collect's config): closed-loop runs then mark their frames too.
   std::vector<uint64_t> val_seeds;
+  bool anchors = true;
   {
     std::ifstream in(fs::path(o.data_dir) / "dataset.json");
     const json manifest = json::parse(in);
     for (const auto& e : manifest["episodes"])
       if (e.value("split", "") == "val") val_seeds.push_back(e.value("seed", uint64_t{0}));
     if (val_seeds.size() > static_cast<std::size_t>(o.eval_episodes)) val_seeds.resize(static_cast<std::size_t>(o.eval_episodes));
+    if (manifest.contains("config")) anchors = manifest["config"].value("anchors", true);
   }
-  const bool anchors = trainer.checkpoint().instruction.find("green") != std::string::npos;
   auto closed_loop_options = [&](std::vector<uint64_t> seeds, int max_steps) {
     ClosedLoopOptions c;
     c.seeds = std::move(seeds);

@@ -26,7 +26,9 @@ namespace spacevla::tinyvla {
 struct TinyVlaPolicyOptions {
   bool temporal_ensemble = true;
   double ensemble_decay = 0.5;  // per step of age
-  int threads = 2;              // intra-op threads (Debian's libtorch defaults to 1)
+  // Intra-op threads (Debian's libtorch defaults to 1). torch::set_num_threads is process-wide: the
+  // constructor sets it for every torch user in the process; 0 leaves it as it is.
+  int threads = 2;
 };
 
 class TinyVlaPolicy : public policy::Policy {
