@@ -201,16 +201,10 @@ int run_train(const TrainCommandOptions& o) {
     auto snapshot = std::make_shared<tinyvla::Checkpoint>(trainer.snapshot());
     const int threads = std::max(1, o.threads / std::max(1, o.workers));
     return [snapshot, threads]() -> std::unique_ptr<policy::Policy> {
-      tinyvla::Checkpoint copy = *snapshot;
-      copy.net = tinyvla::TinyVlaNet(copy.config);
-      {
-        torch::NoGradGuard no_grad;
-        auto src = snapshot->net->named_parameters();
-        for (auto& p : copy.net->named_parameters()) p.value().copy_(src[p.key()]);
-      }
       tinyvla::TinyVlaPolicyOptions po;
       po.threads = threads;
-      return std::make_unique<tinyvla::TinyVlaPolicy>(std::move(copy), po);
+      // Each worker's policy has its own network: the ensemble state and the forward pass are per copy.
+      return std::make_unique<tinyvla::TinyVlaPolicy>(tinyvla::clone_checkpoint(*snapshot), po);
     };
   };
   json closed_loop_log = json::array();

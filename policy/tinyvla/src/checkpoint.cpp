@@ -38,6 +38,22 @@ TinyVlaConfig config_from_json(const json& j) {
   return c;
 }
 
+void copy_weights(const TinyVlaNet& from, TinyVlaNet& to) {
+  torch::NoGradGuard no_grad;
+  auto params = from->named_parameters();
+  for (auto& p : to->named_parameters()) p.value().copy_(params[p.key()]);
+  auto buffers = from->named_buffers();
+  for (auto& b : to->named_buffers()) b.value().copy_(buffers[b.key()]);
+}
+
+Checkpoint clone_checkpoint(const Checkpoint& checkpoint) {
+  Checkpoint copy = checkpoint;
+  copy.net = TinyVlaNet(checkpoint.config);
+  copy_weights(checkpoint.net, copy.net);
+  copy.net->eval();
+  return copy;
+}
+
 void save_checkpoint(const Checkpoint& ck, const std::string& dir_str) {
   const fs::path dir(dir_str);
   fs::create_directories(dir);

@@ -265,9 +265,7 @@ void Trainer::load_weights(const Checkpoint& ck) {
   const auto mine = config_to_json(config_), theirs = config_to_json(ck.config);
   if (mine != theirs)
     throw std::invalid_argument("--init: the checkpoint's network " + theirs.dump() + " differs from this one " + mine.dump());
-  torch::NoGradGuard no_grad;
-  auto src = ck.net->named_parameters();
-  for (auto& p : net_->named_parameters()) p.value().copy_(src[p.key()]);
+  copy_weights(ck.net, net_);
 }
 
 Checkpoint Trainer::checkpoint() const {
@@ -286,18 +284,6 @@ Checkpoint Trainer::checkpoint() const {
   return ck;
 }
 
-Checkpoint Trainer::snapshot() const {
-  Checkpoint ck = checkpoint();
-  ck.net = TinyVlaNet(config_);
-  {
-    torch::NoGradGuard no_grad;
-    auto src = net_->named_parameters();
-    for (auto& p : ck.net->named_parameters()) p.value().copy_(src[p.key()]);
-    auto srcb = net_->named_buffers();
-    for (auto& b : ck.net->named_buffers()) b.value().copy_(srcb[b.key()]);
-  }
-  ck.net->eval();
-  return ck;
-}
+Checkpoint Trainer::snapshot() const { return clone_checkpoint(checkpoint()); }
 
 }  // namespace spacevla::tinyvla

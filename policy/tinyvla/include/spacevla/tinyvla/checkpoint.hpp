@@ -32,6 +32,12 @@ void save_checkpoint(const Checkpoint& checkpoint, const std::string& dir);
 // Throws std::runtime_error naming the file and the field for anything missing or inconsistent.
 Checkpoint load_checkpoint(const std::string& dir);
 
+// A copy of `checkpoint` with its own network (weights and buffers copied, eval mode): a Checkpoint
+// shares its TinyVlaNet on copy, so anything that trains on, or acts from another thread, takes one.
+Checkpoint clone_checkpoint(const Checkpoint& checkpoint);
+// Copies `from`'s parameters and buffers into `to` (the same config).
+void copy_weights(const TinyVlaNet& from, TinyVlaNet& to);
+
 nlohmann::json config_to_json(const TinyVlaConfig& c);
 TinyVlaConfig config_from_json(const nlohmann::json& j);
 
