@@ -193,6 +193,13 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
       ep.proprio.push_back(tinyvla::proprio_features(r.obs.T_world_tcp, r.obs.gripper_opening, r.stage));
       ep.labels.push_back(r.label);
       ep.stages.push_back(r.stage);
+      tinyvla::KeypointTargets targets = tinyvla::no_keypoint_targets();
+      for (const auto& m : r.masks.masks())
+        if (m.kind() == v1::GRASP || m.kind() == v1::PLACE)
+          tinyvla::set_mark(&targets, m.kind() == v1::GRASP, m.centre_u(), m.centre_v(),
+                            static_cast<int>(m.pixel_count()), r.marked.cols, r.marked.rows);
+      tinyvla::set_tcp(&targets, r.obs.camera, r.obs.T_world_tcp.translation());
+      ep.keypoint_targets.push_back(targets);
     });
     ClosedLoopEpisode e = episode_record(o.seeds[i], runner.simulator(), out, act_ms);
     track.fill(&e);

@@ -159,6 +159,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   train_cmd->add_option("--shift-px", train.train.shift_px, "random-shift augmentation, +- pixels at the input size")
       ->capture_default_str();
+  train_cmd->add_option("--keypoint-weight", train.train.keypoint_weight,
+                        "weight of the loss that puts keypoints 0 / 1 on the grasp / place marks (0: off)")
+      ->capture_default_str();
+  train_cmd->add_option("--mixture", train.model.mixture_components, "Gaussians per action dimension in the bin head")
+      ->capture_default_str();
   train_cmd->add_option("--init", train.init_dir, "start from this checkpoint folder's weights (same network and data)");
   train_cmd->add_option("--eval-episodes", train.eval_episodes,
                         "closed-loop episodes (the val split's seeds) after the demonstrations' epochs and after each DAgger "

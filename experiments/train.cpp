@@ -26,10 +26,14 @@ json record_json(const tinyvla::EpochRecord& r) {
   json j = {{"epoch", r.epoch},
             {"round", r.round},
             {"train_loss", r.train_loss},
+            {"train_keypoint_loss", r.train_keypoint_loss},
             {"val_loss", r.val_loss},
             {"translation_error_cm", r.translation_error_cm},
             {"grasp_error_cm", r.grasp_error_cm},
             {"place_error_cm", r.place_error_cm},
+            {"grasp_mark_error_px", r.grasp_mark_error_px},
+            {"place_mark_error_px", r.place_mark_error_px},
+            {"tcp_keypoint_error_px", r.tcp_keypoint_error_px},
             {"samples_per_s", r.samples_per_s},
             {"elapsed_s", r.elapsed_s},
             {"learning_rate", r.learning_rate},
@@ -160,6 +164,7 @@ int run_train(const TrainCommandOptions& o) {
                 {"final_learning_rate", o.train.final_learning_rate},
                 {"weight_decay", o.train.weight_decay},
                 {"shift_px", o.train.shift_px},
+                {"keypoint_weight", o.train.keypoint_weight},
                 {"brightness", o.train.brightness},
                 {"contrast", o.train.contrast},
                 {"sigma_bins", o.train.sigma_bins},
@@ -246,9 +251,11 @@ int run_train(const TrainCommandOptions& o) {
       tinyvla::save_checkpoint(ck, (out / "best").string());
     }
     std::fprintf(stderr,
-                 "%sepoch %d  train %.4f  val %.4f  next-step %.3f cm  grasp %.3f cm  place %.3f cm  %.0f samples/s%s\n",
+                 "%sepoch %d  train %.4f  val %.4f  next-step %.3f cm  grasp %.3f cm  place %.3f cm  keypoints %.1f / %.1f / %.1f px  "
+                 "%.0f samples/s%s\n",
                  o.quiet ? "" : "\r\033[K", r.epoch, r.train_loss, r.val_loss, r.translation_error_cm, r.grasp_error_cm,
-                 r.place_error_cm, r.samples_per_s, best_epoch == r.epoch ? "  (best)" : "");
+                 r.place_error_cm, r.grasp_mark_error_px, r.place_mark_error_px, r.tcp_keypoint_error_px, r.samples_per_s,
+                 best_epoch == r.epoch ? "  (best)" : "");
     json epochs = json::array();
     for (const auto& h : trainer.history()) epochs.push_back(record_json(h));
     epochs.push_back(record_json(r));

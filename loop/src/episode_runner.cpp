@@ -17,6 +17,7 @@ const char* to_string(EndReason reason) {
     case EndReason::kActorError: return "actor_error";
     case EndReason::kMarkError: return "mark_error";
     case EndReason::kSimError: return "sim_error";
+    case EndReason::kTimeLimit: return "time_limit";
   }
   return "?";
 }
@@ -201,7 +202,10 @@ EpisodeOutcome EpisodeRunner::run(const sb::EpisodeConfig& config, ActionSource&
     record.mark_ms = mark_ms;
     if (on_step) on_step(record);
     if (last) {
-      out.reason = obs->events.done ? EndReason::kTaskDone : EndReason::kStepLimit;
+      // A timed-out episode is "done" to the task monitor, but it is not a finished task.
+      out.reason = !obs->events.done       ? EndReason::kStepLimit
+                   : obs->events.timed_out ? EndReason::kTimeLimit
+                                           : EndReason::kTaskDone;
       break;
     }
 

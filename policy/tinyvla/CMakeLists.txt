@@ -12,5 +12,5 @@ add_library(spacevla_tinyvla STATIC
   src/backend.cpp)
 target_include_directories(spacevla_tinyvla PUBLIC include)
 target_link_libraries(spacevla_tinyvla
-  PUBLIC spacevla_policy_core spacevla_policy ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json opencv_core
+  PUBLIC spacevla_policy_core spacevla_policy spacevla_projection ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json opencv_core
   PRIVATE opencv_imgproc opencv_imgcodecs Threads::Threads)

@@ -117,7 +117,7 @@ TEST(ShippedPolicy, ClosedLoopGetsAsCloseToTheGraspAnchorAsShipped) {
   }, c);
   double closest_sum = 0;
   for (const auto& e : s.episodes) {
-    EXPECT_TRUE(e.end_reason == "task_done" || e.end_reason == "step_limit") << e.seed << ": " << e.message;
+    EXPECT_TRUE(e.end_reason == "task_done" || e.end_reason == "step_limit" || e.end_reason == "time_limit") << e.seed << ": " << e.message;
     closest_sum += e.closest_to_grasp_m;
   }
   const double mean_closest_m = closest_sum / double(s.episodes.size());

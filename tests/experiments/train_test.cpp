@@ -75,6 +75,11 @@ TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
     EXPECT_GT(e["val_loss"].get<double>(), 0);
     EXPECT_GE(e["grasp_error_cm"].get<double>(), 0);
     EXPECT_GT(e["samples_per_s"].get<double>(), 0);
+    // collect's annotations and trajectory reached the keypoint loss: the val frames have targets for
+    // the grasp mark, the place mark and the TCP (-1 would mean none was read).
+    EXPECT_GE(e["grasp_mark_error_px"].get<double>(), 0);
+    EXPECT_GE(e["place_mark_error_px"].get<double>(), 0);
+    EXPECT_GE(e["tcp_keypoint_error_px"].get<double>(), 0);
   }
   // The closed-loop check ran on the last epoch, on the val split's episode.
   ASSERT_EQ(log["closed_loop"].size(), 1u);

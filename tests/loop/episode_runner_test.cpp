@@ -465,6 +465,7 @@ TEST(EpisodeRunner, ExpertLabelsAHoldPolicysEpisode) {
 
 TEST(EpisodeRunner, EndReasonNames) {
   EXPECT_STREQ(loop::to_string(loop::EndReason::kTaskDone), "task_done");
+  EXPECT_STREQ(loop::to_string(loop::EndReason::kTimeLimit), "time_limit");
   EXPECT_STREQ(loop::to_string(loop::EndReason::kStepLimit), "step_limit");
   EXPECT_STREQ(loop::to_string(loop::EndReason::kActorError), "actor_error");
   EXPECT_STREQ(loop::to_string(loop::EndReason::kMarkError), "mark_error");

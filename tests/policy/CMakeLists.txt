@@ -49,3 +49,10 @@ add_test(NAME policy.server_tinyvla_names_a_bad_checkpoint
   COMMAND policy_server --backend tinyvla --checkpoint ${CMAKE_CURRENT_BINARY_DIR}/no_such_checkpoint --listen 127.0.0.1:0)
 set_tests_properties(policy.server_tinyvla_names_a_bad_checkpoint PROPERTIES LABELS unit
   PASS_REGULAR_EXPRESSION "no_such_checkpoint/tinyvla.json: cannot be read")
+
+# Integration: policy_server --backend tinyvla live on loopback against the checkpoint in-process.
+add_executable(policy_tinyvla_served_tests tinyvla_served_test.cpp)
+target_link_libraries(policy_tinyvla_served_tests PRIVATE spacevla_tinyvla spacevla_policy GTest::gtest_main)
+target_compile_definitions(policy_tinyvla_served_tests PRIVATE POLICY_SERVER_BIN="$<TARGET_FILE:policy_server>")
+add_dependencies(policy_tinyvla_served_tests policy_server)
+gtest_discover_tests(policy_tinyvla_served_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS integration)

@@ -1,5 +1,7 @@
-// tinyvla: the network's decoding matches OpenVLA's bins, the vocabulary and checkpoints round-trip,
-// bad checkpoints and inputs are named, and the policy's temporal ensemble is the documented mean.
+// tinyvla: the network's decoding matches OpenVLA's bins, the mixture head reaches sharp and saturated
+// targets, the keypoint loss puts keypoint 0 on a mark (shifted images included), the vocabulary and
+// checkpoints round-trip, bad checkpoints and inputs are named, and the policy's temporal ensemble is the
+// documented mean.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,45 +12,15 @@
 #include "spacevla/policy/action_tokenizer.hpp"
 #include "spacevla/tinyvla/checkpoint.hpp"
 #include "spacevla/tinyvla/tinyvla_policy.hpp"
+#include "spacevla/tinyvla/trainer.hpp"
+#include "tinyvla_fixtures.hpp"
 
 namespace fs = std::filesystem;
 using namespace spacevla;
 using namespace spacevla::tinyvla;
+using namespace spacevla::tinyvla::testing;
 
 namespace {
-
-// OpenVLA-layout statistics for one key (translation q01/q99 +-1 cm, rotations +-0.1 rad).
-std::string statistics_json(const std::string& key) {
-  nlohmann::json action = {{"mean", {0, 0, 0, 0, 0, 0, 0.5}}, {"std", {1, 1, 1, 1, 1, 1, 0.5}},
-                           {"min", {-0.02, -0.02, -0.02, -0.2, -0.2, -0.2, 0}}, {"max", {0.02, 0.02, 0.02, 0.2, 0.2, 0.2, 1}},
-                           {"q01", {-0.01, -0.01, -0.01, -0.1, -0.1, -0.1, 0}}, {"q99", {0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 1}},
-                           {"mask", {true, true, true, true, true, true, false}}};
-  return nlohmann::json{{key, {{"action", action}, {"num_transitions", 10}, {"num_trajectories", 1}}}}.dump();
-}
-
-Checkpoint small_checkpoint(uint64_t seed = 1) {
-  torch::manual_seed(seed);
-  Checkpoint ck;
-  ck.config.image_size = 32;
-  ck.config.channels1 = 8;
-  ck.config.channels2 = 8;
-  ck.config.channels3 = 16;
-  ck.config.keypoints = 4;
-  ck.config.chunk = 3;
-  ck.config.hidden = 32;
-  ck.config.bin_embed = 8;
-  ck.vocab.add("Pick up the object by the green region");
-  ck.config.vocab_size = ck.vocab.size();
-  for (int i = 0; i < kProprioDims; ++i) {
-    ck.proprio.mean[i] = 0.1f * i;
-    ck.proprio.std[i] = 1.0f;
-  }
-  ck.unnorm_key = "test_key";
-  ck.statistics_json = statistics_json("test_key");
-  ck.instruction = "Pick up the object by the green region";
-  ck.net = TinyVlaNet(ck.config);
-  return ck;
-}
 
 policy::PolicyInput input_with(uint8_t shade, int step, const std::string& episode) {
   policy::PolicyInput in;
@@ -105,6 +77,102 @@ TEST(TinyVlaNet, OutputShapeAndKeypointsInRange) {
   const auto kp = ck.net->last_keypoints();
   EXPECT_EQ(kp.sizes(), (std::vector<int64_t>{2, 4, 2}));
   EXPECT_LE(kp.abs().max().item<float>(), 1.0f);
+}
+
+TEST(TinyVlaMarks, PixelCentresMapToImageNormalisedCoordinates) {
+  EXPECT_DOUBLE_EQ(keypoint_xy_of_pixel(111.5, 224), 0.0);  // the centre of an even-sized image
+  EXPECT_DOUBLE_EQ(keypoint_xy_of_pixel(-0.5, 224), -1.0);  // the left edge
+  EXPECT_DOUBLE_EQ(keypoint_xy_of_pixel(223.5, 224), 1.0);
+  KeypointTargets m = no_keypoint_targets();
+  set_mark(&m, true, 55.5, 167.5, 26, 224, 224);
+  EXPECT_FLOAT_EQ(m[0], -0.5f);
+  EXPECT_FLOAT_EQ(m[1], 0.5f);
+  EXPECT_TRUE(std::isnan(m[2]) && std::isnan(m[3]));
+  set_mark(&m, false, 10, 10, 0, 224, 224);  // no visible pixel: not a target
+  EXPECT_TRUE(std::isnan(m[2]));
+  set_mark(&m, false, -30, 10, 5, 224, 224);  // centre off-image
+  EXPECT_TRUE(std::isnan(m[2]));
+  // The TCP's target: its projection (a camera at the origin looking along +z, f = 100 px).
+  projection::Camera camera;
+  camera.intrinsics = {200, 100, 100.0, 100.0, 99.5, 49.5};
+  set_tcp(&m, camera, Eigen::Vector3d(0.5, 0.0, 1.0));  // u = 149.5, v = 49.5
+  EXPECT_FLOAT_EQ(m[4], 0.5f);
+  EXPECT_FLOAT_EQ(m[5], 0.0f);
+  KeypointTargets behind = no_keypoint_targets();
+  set_tcp(&behind, camera, Eigen::Vector3d(0.0, 0.0, -1.0));
+  EXPECT_TRUE(std::isnan(behind[4]) && std::isnan(behind[5]));
+}
+
+TEST(TinyVlaNet, MixtureHeadReachesSharpAndSaturatedTargets) {
+  // The head alone (a fixed input) fitted to a saturated value (+1: the expert's full step), an
+  // interior one and the gripper's 0: each decodes to within a tenth of a bin width's worth of error
+  // per 10 bins, and the distribution is sharp (cross-entropy near the target's own entropy).
+  Checkpoint ck = small_checkpoint(7);
+  auto images = torch::rand({1, 3, 32, 32});
+  auto proprio = torch::zeros({1, kProprioDims});
+  auto words = torch::zeros({1, 32}, torch::kInt64);
+  auto targets = torch::tensor({1.0f, 0.37f, -0.8f, 0.0f, -1.0f, 0.05f, 0.0f}).view({1, 1, 7}).expand({1, 3, 7});
+  const auto soft = gaussian_bin_targets(targets, 1.5);
+  const double entropy = -(soft * torch::log(soft.clamp_min(1e-12))).sum(-1).mean().item<double>();
+  torch::optim::Adam opt(ck.net->parameters(), torch::optim::AdamOptions(3e-3));
+  double ce = 0;
+  for (int step = 0; step < 400; ++step) {
+    auto loss = -(soft * ck.net->forward(images, proprio, words)).sum(-1).mean();
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    ce = loss.item<double>();
+  }
+  torch::NoGradGuard no_grad;
+  const auto decoded = decode_expectation(ck.net->forward(images, proprio, words));
+  const double max_error = (decoded - targets).abs().max().item<double>();
+  EXPECT_LT(max_error, 0.02) << decoded;  // 2.5 bins
+  EXPECT_LT(ce, entropy + 0.3) << "entropy " << entropy;
+}
+
+TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
+  // Frames with a green 3 x 3 mark at a random place; the keypoint loss alone (constant action labels)
+  // must teach keypoint 0 to find it on held-out frames, with the ±2 px shift augmentation on (its
+  // targets move with the image) — to within 1.5 px, from the ~8 px of an untrained network.
+  LoadedDataset data;
+  data.unnorm_key = "test_key";
+  data.statistics_json = statistics_json("test_key");
+  data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> where(3, 28);
+  for (int e = 0; e < 12; ++e) {
+    EpisodeFrames ep;
+    ep.name = "synthetic-" + std::to_string(e);
+    ep.instruction = "Pick up the object by the green region";
+    ep.train = e < 10;
+    for (int t = 0; t < 40; ++t) {
+      cv::Mat3b img(32, 32, cv::Vec3b(120, 110, 100));
+      const int u = where(rng), v = where(rng);
+      img(cv::Rect(u - 1, v - 1, 3, 3)).setTo(cv::Vec3b(40, 220, 40));
+      ep.images.push_back(img);
+      ep.proprio.push_back(Proprio{});
+      ep.labels.push_back(policy::Action{0, 0, 0, 0, 0, 0, 1});
+      ep.stages.push_back(policy::TaskStage::kPreGrasp);
+      KeypointTargets m = no_keypoint_targets();
+      set_mark(&m, true, u, v, 9, 32, 32);
+      ep.keypoint_targets.push_back(m);
+    }
+    data.episodes.push_back(std::move(ep));
+  }
+  TinyVlaConfig c = small_checkpoint().config;
+  Trainer trainer(c, std::move(data), 11);
+  const double before = trainer.validate().grasp_mark_error_px;
+  TrainOptions o;
+  o.epochs = 40;
+  o.batch = 32;
+  o.learning_rate = 3e-3;
+  o.keypoint_weight = 5.0;
+  o.shift_px = 2;
+  trainer.train(o);
+  const EpochRecord after = trainer.validate();
+  EXPECT_GT(before, 4.0);
+  EXPECT_LT(after.grasp_mark_error_px, 1.5) << "before " << before;
+  EXPECT_EQ(after.place_mark_error_px, -1);  // no frame shows a place mark
 }
 
 TEST(InstructionVocab, WordsUnknownWordsAndRoundTrip) {

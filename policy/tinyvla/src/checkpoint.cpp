@@ -12,7 +12,7 @@ using nlohmann::json;
 json config_to_json(const TinyVlaConfig& c) {
   return {{"image_size", c.image_size}, {"channels", {c.channels1, c.channels2, c.channels3}},
           {"keypoints", c.keypoints},   {"chunk", c.chunk},
-          {"hidden", c.hidden},         {"bin_embed", c.bin_embed},
+          {"hidden", c.hidden},         {"mixture_components", c.mixture_components},
           {"word_dim", c.word_dim},     {"vocab_size", c.vocab_size},
           {"use_proprio", c.use_proprio},       {"keypoint_log_temperature", c.keypoint_log_temperature}};
 }
@@ -27,7 +27,11 @@ TinyVlaConfig config_from_json(const json& j) {
     c.keypoints = j.at("keypoints").get<int>();
     c.chunk = j.at("chunk").get<int>();
     c.hidden = j.at("hidden").get<int>();
-    c.bin_embed = j.at("bin_embed").get<int>();
+    if (!j.contains("mixture_components") && j.contains("bin_embed"))
+      throw std::invalid_argument(
+          "a checkpoint of the earlier low-rank bin head (bin_embed); this build reads the mixture head: retrain it "
+          "with spacevla train");
+    c.mixture_components = j.at("mixture_components").get<int>();
     c.word_dim = j.at("word_dim").get<int>();
     c.vocab_size = j.at("vocab_size").get<int>();
     c.use_proprio = j.at("use_proprio").get<bool>();

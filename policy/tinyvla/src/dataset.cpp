@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -60,6 +61,44 @@ Eigen::Isometry3d pose_of(const json& j, const std::string& where) {
   return T;
 }
 
+// annotations.json (collect's per-frame camera and mask records) -> each frame's mark centres and
+// camera. Absent: no targets (a dataset written before annotations existed); present but malformed: a
+// DatasetError.
+void read_annotations(const fs::path& path, std::vector<KeypointTargets>* marks,
+                      std::vector<std::optional<projection::Camera>>* cameras) {
+  if (!fs::exists(path)) return;
+  const json a = parse_json(read_text(path), path.string());
+  if (!a.contains("frames") || !a["frames"].is_array())
+    throw DatasetError(path.string() + ": expected \"frames\": [...]");
+  try {
+    for (const json& f : a["frames"]) {
+      const std::size_t step = f.at("step").get<std::size_t>();
+      if (step >= marks->size()) continue;  // the final observation has no action
+      const json& c = f.at("camera");
+      const json& k = c.at("intrinsics");
+      projection::Camera camera;
+      camera.intrinsics = {k.at("width").get<int>(), k.at("height").get<int>(), k.at("fx").get<double>(),
+                           k.at("fy").get<double>(), k.at("cx").get<double>(), k.at("cy").get<double>()};
+      if (c.contains("distortion")) {
+        const json& d = c["distortion"];
+        camera.distortion = {d.at("k1").get<double>(), d.at("k2").get<double>(), d.at("p1").get<double>(),
+                             d.at("p2").get<double>(), d.at("k3").get<double>()};
+      }
+      camera.T_world_cam = pose_of(c.at("T_world_cam"), path.string() + ": frames[step " + std::to_string(step) + "].camera.T_world_cam");
+      (*cameras)[step] = camera;
+      const int width = camera.intrinsics.width, height = camera.intrinsics.height;
+      for (const json& m : f.at("masks")) {
+        const std::string kind = m.at("kind").get<std::string>();
+        if (kind != "GRASP" && kind != "PLACE") continue;
+        set_mark(&(*marks)[step], kind == "GRASP", m.at("centre_px").at(0).get<double>(),
+                 m.at("centre_px").at(1).get<double>(), m.at("pixel_count").get<int>(), width, height);
+      }
+    }
+  } catch (const json::exception& e) {
+    throw DatasetError(path.string() + ": " + e.what());
+  }
+}
+
 struct EpisodeRef {
   std::string directory;
   bool train = true;
@@ -82,6 +121,9 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, E
   out->proprio.resize(samples.size());
   out->labels.resize(samples.size());
   out->stages.resize(samples.size());
+  out->keypoint_targets.assign(samples.size(), no_keypoint_targets());
+  std::vector<std::optional<projection::Camera>> cameras(samples.size());
+  read_annotations(dir / "annotations.json", &out->keypoint_targets, &cameras);
   cv::Mat3b small;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const std::string where = samples_path.string() + ":" + std::to_string(i + 1);
@@ -119,8 +161,9 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, E
       throw DatasetError(twhere + ": expected T_world_tcp, gripper_opening and stage");
     const std::string stage = t["stage"].get<std::string>();
     out->stages[i] = stage == "POST_GRASP" ? policy::TaskStage::kPostGrasp : policy::TaskStage::kPreGrasp;
-    out->proprio[i] = proprio_features(pose_of(t["T_world_tcp"], twhere + ".T_world_tcp"),
-                                       t["gripper_opening"].get<double>(), out->stages[i]);
+    const Eigen::Isometry3d T_world_tcp = pose_of(t["T_world_tcp"], twhere + ".T_world_tcp");
+    out->proprio[i] = proprio_features(T_world_tcp, t["gripper_opening"].get<double>(), out->stages[i]);
+    if (cameras[i]) set_tcp(&out->keypoint_targets[i], *cameras[i], T_world_tcp.translation());
   }
 }
 

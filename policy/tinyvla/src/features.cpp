@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
@@ -56,6 +57,34 @@ ProprioNormalizer ProprioNormalizer::from_json(const nlohmann::json& j) {
       throw std::invalid_argument("proprio: entry " + std::to_string(i) + " is not finite");
   }
   return n;
+}
+
+KeypointTargets no_keypoint_targets() {
+  KeypointTargets t;
+  t.fill(std::numeric_limits<float>::quiet_NaN());
+  return t;
+}
+
+namespace {
+void set_target(KeypointTargets* targets, int index, double u_px, double v_px, int width, int height) {
+  const double x = keypoint_xy_of_pixel(u_px, width), y = keypoint_xy_of_pixel(v_px, height);
+  if (!std::isfinite(x) || !std::isfinite(y) || std::abs(x) > 1.0 || std::abs(y) > 1.0) return;  // off-image
+  (*targets)[2 * static_cast<std::size_t>(index)] = static_cast<float>(x);
+  (*targets)[2 * static_cast<std::size_t>(index) + 1] = static_cast<float>(y);
+}
+}  // namespace
+
+void set_tcp(KeypointTargets* targets, const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp) {
+  Eigen::Vector2d uv;
+  if (!camera.project_world(p_world_tcp, &uv)) return;  // behind the camera
+  set_target(targets, 2, uv.x(), uv.y(), camera.intrinsics.width, camera.intrinsics.height);
+}
+
+void set_mark(KeypointTargets* targets, bool grasp, double centre_u_px, double centre_v_px, int visible_pixels, int width,
+              int height) {
+  if (visible_pixels <= 0 || width <= 0 || height <= 0) return;
+  // A centre off-image (only an edge of the mark drawn) is no target either.
+  set_target(targets, grasp ? 0 : 1, centre_u_px, centre_v_px, width, height);
 }
 
 }  // namespace spacevla::tinyvla

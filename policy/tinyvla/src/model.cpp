@@ -19,8 +19,8 @@ nn::Sequential conv_block(nn::Sequential seq, int in, int out, int kernel, int s
 TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   if (c.image_size < 32 || c.image_size % 4 != 0)
     throw std::invalid_argument("tinyvla: image_size " + std::to_string(c.image_size) + " must be >= 32 and a multiple of 4");
-  if (c.chunk < 1 || c.keypoints < 1 || c.vocab_size < 2)
-    throw std::invalid_argument("tinyvla: chunk, keypoints must be >= 1 and vocab_size >= 2");
+  if (c.chunk < 1 || c.keypoints < 1 || c.vocab_size < 2 || c.mixture_components < 1)
+    throw std::invalid_argument("tinyvla: chunk, keypoints, mixture_components must be >= 1 and vocab_size >= 2");
   nn::Sequential enc;
   enc = conv_block(enc, 5, c.channels1, 5, 2);            // S/2
   enc = conv_block(enc, c.channels1, c.channels2, 3, 2);  // S/4
@@ -35,9 +35,10 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   if (c.use_proprio) proprio_fc_ = register_module("proprio_fc", nn::Linear(kProprioDims, proprio_features));
   fc1_ = register_module("fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim, c.hidden));
   fc2_ = register_module("fc2", nn::Linear(c.hidden, c.hidden));
-  to_bins_ = register_module("to_bins", nn::Linear(c.hidden, c.chunk * kActionDims * c.bin_embed));
-  bin_projection_ = register_parameter("bin_projection", torch::randn({c.bin_embed, kBinCentres}) / std::sqrt(c.bin_embed));
-  bin_bias_ = register_parameter("bin_bias", torch::zeros({c.chunk * kActionDims, kBinCentres}));
+  to_mixture_ = register_module("to_mixture", nn::Linear(c.hidden, c.chunk * kActionDims * c.mixture_components * 3));
+  // Components start at tanh(-1 .. 1) x kMeanRange: spread, so they do not all learn the same mode.
+  mean_offsets_ = register_buffer(
+      "mean_offsets", c.mixture_components > 1 ? torch::linspace(-1.0, 1.0, c.mixture_components) : torch::zeros({1}));
   const auto lin = torch::linspace(-1.0, 1.0, c.image_size);
   coords_ = register_buffer("coords", torch::stack({lin.view({1, -1}).expand({c.image_size, c.image_size}),
                                                     lin.view({-1, 1}).expand({c.image_size, c.image_size})})
@@ -46,14 +47,21 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
 }
 
 torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::Tensor& proprio,
-                                      const torch::Tensor& words) {
+                                      const torch::Tensor& words, torch::Tensor* keypoint_log_maps) {
+  // Mixture means live on [-kMeanRange, kMeanRange] so the outermost bins (saturated actions: the
+  // expert's full steps are exactly q01 / q99) are reached with finite activations.
+  constexpr double kMeanRange = 1.1;
+  // Widths in normalised action units: from a third of a bin (2 / 255) up; ~9 bins at initialisation.
+  constexpr double kMinSigma = 0.0026, kSigmaScale = 0.1;
   const int64_t B = images.size(0);
   auto x = torch::cat({images, coords_.expand({B, 2, config_.image_size, config_.image_size})}, 1);
   auto features = encoder_->forward(x);  // (B, C, H, W)
   const int64_t H = features.size(2), W = features.size(3);
   auto maps = keypoint_conv_->forward(features) * torch::exp(softmax_log_temperature_);
-  auto attention = torch::softmax(maps.view({B, config_.keypoints, H * W}), -1).view({B, config_.keypoints, H, W});
-  const auto xs = torch::linspace(-1.0, 1.0, W), ys = torch::linspace(-1.0, 1.0, H);
+  auto log_attention = torch::log_softmax(maps.view({B, config_.keypoints, H * W}), -1).view({B, config_.keypoints, H, W});
+  if (keypoint_log_maps) *keypoint_log_maps = log_attention;
+  auto attention = log_attention.exp();
+  const auto xs = keypoint_cell_centres(W), ys = keypoint_cell_centres(H);
   auto kx = (attention.sum(2) * xs).sum(-1);  // (B, K)
   auto ky = (attention.sum(3) * ys).sum(-1);
   keypoints_xy_ = torch::stack({kx, ky}, -1).detach();
@@ -65,9 +73,20 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
   if (config_.use_proprio) parts.push_back(torch::relu(proprio_fc_->forward(proprio)));
   auto h = torch::relu(fc1_->forward(torch::cat(parts, 1)));
   h = torch::relu(fc2_->forward(h));
-  auto per_slot = to_bins_->forward(h).view({B, config_.chunk * kActionDims, config_.bin_embed});
-  auto logits = torch::matmul(per_slot, bin_projection_) + bin_bias_;
+  const int64_t slots = config_.chunk * kActionDims, M = config_.mixture_components;
+  auto raw = to_mixture_->forward(h).view({B, slots, M, 3});
+  auto log_weight = torch::log_softmax(raw.select(-1, 0), -1);                       // (B, slots, M)
+  auto mean = kMeanRange * torch::tanh(raw.select(-1, 1) + mean_offsets_);            // (B, slots, M)
+  auto sigma = kMinSigma + kSigmaScale * torch::nn::functional::softplus(raw.select(-1, 2));
+  static const torch::Tensor centres = bin_centres();
+  auto z = (centres.view({1, 1, 1, kBinCentres}) - mean.unsqueeze(-1)) / sigma.unsqueeze(-1);  // (B, slots, M, 255)
+  auto component = (log_weight - torch::log(sigma)).unsqueeze(-1) - 0.5 * z * z;
+  auto logits = torch::log_softmax(torch::logsumexp(component, 2), -1);  // (B, slots, 255)
   return logits.view({B, config_.chunk, kActionDims, kBinCentres});
+}
+
+torch::Tensor keypoint_cell_centres(int64_t cells) {
+  return (torch::arange(cells, torch::kFloat) + 0.5) * (2.0 / double(cells)) - 1.0;
 }
 
 torch::Tensor bin_centres() {

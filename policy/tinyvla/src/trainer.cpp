@@ -61,19 +61,23 @@ void Trainer::rebuild_index() {
 
 void Trainer::add_episode(EpisodeFrames episode) {
   if (episode.images.empty()) return;
+  if (episode.keypoint_targets.size() != episode.images.size())
+    episode.keypoint_targets.assign(episode.images.size(), no_keypoint_targets());
   episode.train = true;
   data_.episodes.push_back(std::move(episode));
   rebuild_index();
 }
 
 void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8,
-                         torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets) {
+                         torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets, torch::Tensor& marks) {
   const int64_t B = static_cast<int64_t>(batch.size());
   const int S = config_.image_size, K = config_.chunk;
   images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
   proprio = torch::empty({B, kProprioDims}, torch::kFloat);
   words = torch::empty({B, static_cast<int64_t>(InstructionVocab::kMaxWords)}, torch::kInt64);
   targets = torch::empty({B, K, kActionDims}, torch::kFloat);
+  marks = torch::empty({B, 2 * kKeypointTargets}, torch::kFloat);
+  auto m_acc = marks.accessor<float, 2>();
   auto p_acc = proprio.accessor<float, 2>();
   auto w_acc = words.accessor<int64_t, 2>();
   auto t_acc = targets.accessor<float, 3>();
@@ -87,6 +91,11 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::T
       dy = s(rng_);
     }
     put_image(ep.images[static_cast<std::size_t>(t)], b, images_u8, dx, dy);
+    // The targets move with the image: put_image moves content by (+dx, +dy) pixels of S.
+    const KeypointTargets m =
+        ep.keypoint_targets.empty() ? no_keypoint_targets() : ep.keypoint_targets[static_cast<std::size_t>(t)];
+    for (int i = 0; i < 2 * kKeypointTargets; ++i)
+      m_acc[b][i] = m[static_cast<std::size_t>(i)] + 2.0f * float(i % 2 ? dy : dx) / float(S);
     const Proprio p = proprio_.apply(ep.proprio[static_cast<std::size_t>(t)]);
     for (int i = 0; i < kProprioDims; ++i) p_acc[b][i] = p[i];
     const auto& w = words_[static_cast<std::size_t>(batch[b].episode)];
@@ -105,8 +114,34 @@ torch::Tensor Trainer::loss_of(const torch::Tensor& logits, const torch::Tensor&
   return -(soft * torch::log_softmax(logits, -1)).sum(-1).mean();
 }
 
+torch::Tensor mark_heatmap_loss(const torch::Tensor& log_maps, const torch::Tensor& marks, double sigma_cells) {
+  const int64_t H = log_maps.size(2), W = log_maps.size(3);
+  const auto xs = keypoint_cell_centres(W), ys = keypoint_cell_centres(H);
+  const double sx = sigma_cells * 2.0 / double(W), sy = sigma_cells * 2.0 / double(H);
+  torch::Tensor total = torch::zeros({}, torch::kFloat);
+  int64_t pairs = 0;
+  for (int k = 0; k < marks.size(1) / 2 && k < log_maps.size(1); ++k) {
+    const auto mx = marks.select(1, 2 * k), my = marks.select(1, 2 * k + 1);  // (B,)
+    const auto valid = torch::isfinite(mx) & torch::isfinite(my);
+    const int64_t n = valid.sum().item<int64_t>();
+    if (n == 0) continue;
+    const auto idx = valid.nonzero().squeeze(1);
+    const auto gx = torch::exp(-(xs.view({1, W}) - mx.index_select(0, idx).view({-1, 1})).pow(2) / (2 * sx * sx));
+    const auto gy = torch::exp(-(ys.view({1, H}) - my.index_select(0, idx).view({-1, 1})).pow(2) / (2 * sy * sy));
+    auto target = gy.unsqueeze(2) * gx.unsqueeze(1);  // (n, H, W)
+    target = target / target.sum({1, 2}, true).clamp_min(1e-12);
+    const auto lp = log_maps.select(1, k).index_select(0, idx);  // (n, H, W): select first, copy one map per frame
+    total = total - (target * lp).sum();
+    pairs += n;
+  }
+  return pairs ? total / double(pairs) : total;
+}
+
 void Trainer::train(const TrainOptions& options, const std::function<void(EpochRecord&)>& on_epoch,
                     const std::function<void(const TrainProgress&)>& on_progress) {
+  if (options.keypoint_weight > 0 && config_.keypoints < kKeypointTargets)
+    throw std::invalid_argument("tinyvla: keypoint_weight > 0 needs at least " + std::to_string(kKeypointTargets) +
+                                " keypoints (grasp mark, place mark, TCP)");
   shift_px_ = options.shift_px;
   val_stride_ = options.val_stride;
   sigma_bins_ = options.sigma_bins;
@@ -122,7 +157,7 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
     net_->train();
     std::vector<Index> order = train_index_;
     std::shuffle(order.begin(), order.end(), rng_);
-    double loss_sum = 0;
+    double loss_sum = 0, keypoint_sum = 0;
     long loss_n = 0;
     const auto epoch_start = std::chrono::steady_clock::now();
     std::size_t samples = 0;
@@ -142,8 +177,8 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
       std::vector<Index> batch(order.begin() + static_cast<long>(i),
                                order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
-      torch::Tensor images_u8, proprio, words, targets;
-      fill_batch(batch, true, images_u8, proprio, words, targets);
+      torch::Tensor images_u8, proprio, words, targets, marks;
+      fill_batch(batch, true, images_u8, proprio, words, targets, marks);
       auto images = to_float_image(images_u8);
       const int64_t B = images.size(0);
       std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
@@ -154,11 +189,18 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
       auto g = torch::from_blob(gain.data(), {B, 1, 1, 1}).clone();
       auto bi = torch::from_blob(bias.data(), {B, 1, 1, 1}).clone();
       images = ((images - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
-      auto loss = loss_of(net_->forward(images, proprio, words), targets, options.sigma_bins);
+      torch::Tensor log_maps;
+      auto action_loss = loss_of(net_->forward(images, proprio, words, &log_maps), targets, options.sigma_bins);
+      auto loss = action_loss;
+      if (options.keypoint_weight > 0) {
+        auto kl = mark_heatmap_loss(log_maps, marks);
+        keypoint_sum += kl.item<double>();
+        loss = loss + options.keypoint_weight * kl;
+      }
       optimizer_->zero_grad();
       loss.backward();
       optimizer_->step();
-      loss_sum += loss.item<double>();
+      loss_sum += action_loss.item<double>();
       ++loss_n;
       ++step;
       samples += static_cast<std::size_t>(B);
@@ -183,6 +225,7 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
     record.epoch = static_cast<int>(history_.size()) + 1;
     record.round = round_;
     record.train_loss = loss_sum / double(std::max(1L, loss_n));
+    record.train_keypoint_loss = keypoint_sum / double(std::max(1L, loss_n));
     record.samples_per_s = double(samples) / std::max(1e-9, seconds_since(epoch_start));
     record.elapsed_s = seconds_since(start_);
     record.learning_rate = lr;
@@ -220,8 +263,8 @@ EpochRecord Trainer::validate() {
     if (grasp >= 0) items.push_back({{static_cast<int>(e), grasp}, kGraspEvent});
     if (place >= 0) items.push_back({{static_cast<int>(e), place}, kPlaceEvent});
   }
-  double loss_sum = 0, sum[3] = {0, 0, 0};
-  long loss_n = 0, count[3] = {0, 0, 0};
+  double loss_sum = 0, sum[3] = {0, 0, 0}, mark_sum[kKeypointTargets] = {};
+  long loss_n = 0, count[3] = {0, 0, 0}, mark_n[kKeypointTargets] = {};
   const std::size_t B = 128;
   for (std::size_t i = 0; i < items.size(); i += B) {
     std::vector<Index> batch;
@@ -230,11 +273,14 @@ EpochRecord Trainer::validate() {
       if (items[j].kind == kPlain) plain.push_back(static_cast<int64_t>(batch.size()));
       batch.push_back(items[j].index);
     }
-    torch::Tensor images_u8, proprio, words, targets;
-    fill_batch(batch, false, images_u8, proprio, words, targets);
+    torch::Tensor images_u8, proprio, words, targets, marks;
+    fill_batch(batch, false, images_u8, proprio, words, targets, marks);
     auto logits = net_->forward(to_float_image(images_u8), proprio, words);
+    const torch::Tensor keypoints_xy = net_->last_keypoints();
     const torch::Tensor decoded = decode_expectation(logits);  // (b, K, 7) normalised
     auto pa = decoded.accessor<float, 3>();
+    auto ka = keypoints_xy.accessor<float, 3>();
+    auto ma = marks.accessor<float, 2>();
     for (std::size_t j = 0; j < batch.size(); ++j) {
       const auto& ep = data_.episodes[static_cast<std::size_t>(batch[j].episode)];
       policy::Action n{};
@@ -246,6 +292,14 @@ EpochRecord Trainer::validate() {
       const int kind = items[i + j].kind;
       sum[kind] += e_cm;
       ++count[kind];
+      if (kind != kPlain) continue;
+      for (int k = 0; k < kKeypointTargets && k < config_.keypoints; ++k) {
+        const auto bj = static_cast<int64_t>(j);
+        if (!std::isfinite(ma[bj][2 * k])) continue;
+        // Image-normalised units -> pixels at the input size: x (S / 2).
+        mark_sum[k] += std::hypot(ka[bj][k][0] - ma[bj][2 * k], ka[bj][k][1] - ma[bj][2 * k + 1]) * config_.image_size / 2.0;
+        ++mark_n[k];
+      }
     }
     if (!plain.empty()) {
       auto sel = torch::tensor(plain);
@@ -258,6 +312,9 @@ EpochRecord Trainer::validate() {
   r.translation_error_cm = count[kPlain] ? sum[kPlain] / double(count[kPlain]) : 0;
   r.grasp_error_cm = count[kGraspEvent] ? sum[kGraspEvent] / double(count[kGraspEvent]) : 0;
   r.place_error_cm = count[kPlaceEvent] ? sum[kPlaceEvent] / double(count[kPlaceEvent]) : 0;
+  if (mark_n[0]) r.grasp_mark_error_px = mark_sum[0] / double(mark_n[0]);
+  if (mark_n[1]) r.place_mark_error_px = mark_sum[1] / double(mark_n[1]);
+  if (mark_n[2]) r.tcp_keypoint_error_px = mark_sum[2] / double(mark_n[2]);
   return r;
 }
 

@@ -85,14 +85,17 @@ struct StepRecord {
   double act_ms = 0;                        // this step's act() (+ the labeller's)
 };
 
-enum class EndReason { kTaskDone, kStepLimit, kActorError, kMarkError, kSimError };
-const char* to_string(EndReason reason);  // "task_done", "step_limit", "actor_error", "mark_error", "sim_error"
+// kTaskDone: the task monitor ended the episode (placed, or dropped); kTimeLimit: the task's own time
+// limit ran out first (TaskEvents::timed_out); kStepLimit: RunOptions::max_steps did.
+enum class EndReason { kTaskDone, kStepLimit, kActorError, kMarkError, kSimError, kTimeLimit };
+// "task_done", "step_limit", "actor_error", "mark_error", "sim_error", "time_limit"
+const char* to_string(EndReason reason);
 
 struct EpisodeOutcome {
   sim_backend::TaskEvents events;  // at the last observation
   int steps = 0;                   // actions executed
   EndReason reason = EndReason::kStepLimit;
-  std::string message;             // the error's text (empty for kTaskDone / kStepLimit)
+  std::string message;             // the error's text (empty for kTaskDone / kStepLimit / kTimeLimit)
   std::optional<policy::PolicyErrorCode> policy_error;  // kActorError from a policy::PolicyError: its code
   std::string last_phase;          // the actor's phase at the end
   bool disturbed_before_grasp = false;

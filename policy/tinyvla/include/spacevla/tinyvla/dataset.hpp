@@ -5,7 +5,8 @@
 //
 // Read: dataset.json (name, episodes: directory, split), dataset_statistics.json (the action statistics
 // under the dataset's name = unnorm_key), and per episode openvla_train.jsonl (image, instruction, action
-// per step) and trajectory.jsonl (T_world_tcp, gripper_opening, stage of the same steps). Anything
+// per step), trajectory.jsonl (T_world_tcp, gripper_opening, stage of the same steps) and, when present,
+// annotations.json (each frame's camera and mark centres: the keypoint loss's targets). Anything
 // missing or inconsistent is a DatasetError naming the file (and line); nothing is written.
 //
 // DAgger rounds append episodes (add_episode) whose labels are the expert's actions at the states the
@@ -39,6 +40,7 @@ struct EpisodeFrames {
   std::vector<Proprio> proprio;        // raw (not normalised)
   std::vector<policy::Action> labels;  // the action to take from that step's state
   std::vector<policy::TaskStage> stages;
+  std::vector<KeypointTargets> keypoint_targets;  // per step; NaN where the dataset has no annotations
 };
 
 struct LoadedDataset {

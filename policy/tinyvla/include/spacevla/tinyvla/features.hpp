@@ -13,11 +13,29 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "spacevla/policy/policy_input.hpp"
+#include "spacevla/projection/camera.hpp"
 #include "spacevla/tinyvla/model.hpp"
 
 namespace spacevla::tinyvla {
 
 using Proprio = std::array<float, kProprioDims>;
+
+// What keypoints 0, 1 and 2 are taught to find in a frame (trainer.hpp mark_heatmap_loss): the grasp
+// mark's centre, the place mark's centre and the TCP's image, as {x0, y0, x1, y1, x2, y2} in
+// image-normalised coordinates (model.hpp keypoint_xy_of_pixel); NaN where the frame does not show it
+// (no anchors, the grasp mark after the grasp, a mark wholly hidden, a point outside the image).
+// Why the TCP: with the target and the gripper both located in the image, "move the gripper onto the
+// mark" is one relation the network learns across episodes; with the target in pixels and the gripper
+// only in metres (proprioception) it has to learn the camera's projection from ~100 distinct goals.
+inline constexpr int kKeypointTargets = 3;
+using KeypointTargets = std::array<float, 2 * kKeypointTargets>;
+KeypointTargets no_keypoint_targets();
+// Sets the grasp (or place) mark from its centre in a width x height frame; a mark with no visible
+// pixel stays NaN (the network cannot see it).
+void set_mark(KeypointTargets* targets, bool grasp, double centre_u_px, double centre_v_px, int visible_pixels,
+              int width, int height);
+// Sets the TCP's target: p_world_tcp projected through `camera` (its intrinsics give the frame size).
+void set_tcp(KeypointTargets* targets, const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp);
 
 // `rgb` (any size) -> `out` image_size x image_size RGB8. Reuses out's buffer.
 void downsample_frame(const cv::Mat3b& rgb, int image_size, cv::Mat3b* out);

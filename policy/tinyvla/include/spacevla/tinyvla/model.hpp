@@ -15,9 +15,17 @@
 //     features adds appearance (which object, which way it faces).
 //   * CoordConv channels let the first layers know absolute image position (the camera is fixed per
 //     episode: a pixel's place says where on the table it is).
-//   * The head predicts all chunk x 7 distributions from one 256-d code through a low-rank bin decoder
-//     (per (step, dimension) a bin_embed-d vector, one shared bin_embed -> 255 projection plus a bias per
-//     (step, dimension)): 35 k parameters instead of 3.7 M for a full 256 -> 8 x 7 x 255 layer.
+//   * The head predicts all chunk x 7 distributions from one 256-d code as a mixture of
+//     `mixture_components` Gaussians per (step, dimension) — weight, mean, width — evaluated on the 255
+//     bin centres and normalised over them (a discretised Gaussian mixture, log-softmax over the bins).
+//     Why not free logits: a target 1.5 bins wide needs bin logits that differ by thousands, which a
+//     freely parameterised decoder only reaches after many thousand steps (the first head, a low-rank
+//     bin decoder, plateaued at 0.44 cm next-step error against 0.54 cm for standing still); a mixture
+//     reaches any sharp target with its mean in [-1, 1], keeps the gripper's two modes, and is still a
+//     distribution over OpenVLA's bins, decoded by expectation.
+//   * Keypoints 0 and 1 may be supervised (trainer.hpp: keypoint_weight) to sit on the green (grasp)
+//     and blue (place) marks: the network is told where the intent is instead of having to find a
+//     3-pixel mark through the action loss alone.
 #pragma once
 
 #include <torch/torch.h>
@@ -36,7 +44,7 @@ struct TinyVlaConfig {
   int keypoints = 32;
   int chunk = 8;          // future actions predicted per step
   int hidden = 256;
-  int bin_embed = 32;
+  int mixture_components = 3;  // Gaussians per (chunk step, action dimension)
   int word_dim = 16;
   int vocab_size = 2;     // instruction_vocab.hpp: 0 padding, 1 unknown, then the words
   bool use_proprio = true;
@@ -51,11 +59,14 @@ class TinyVlaNetImpl : public torch::nn::Module {
   explicit TinyVlaNetImpl(const TinyVlaConfig& config);
 
   // images: float (B, 3, S, S) in [0, 1]; proprio: float (B, kProprioDims), normalised; words: int64
-  // (B, L), 0-padded. Returns logits (B, chunk, kActionDims, kBinCentres).
-  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& proprio, const torch::Tensor& words);
+  // (B, L), 0-padded. Returns log-probabilities (B, chunk, kActionDims, kBinCentres), normalised over the
+  // bins. `keypoint_log_maps`, when given, receives each keypoint's log-softmax over the feature cells
+  // (B, keypoints, H, W), with its gradient (the trainer's keypoint loss).
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& proprio, const torch::Tensor& words,
+                        torch::Tensor* keypoint_log_maps = nullptr);
 
-  // The spatial-softmax keypoints of the last forward(): (B, keypoints, 2) in [-1, 1] (x right, y
-  // down), for pictures of what the network attends to.
+  // The spatial-softmax keypoints of the last forward(), detached: (B, keypoints, 2) in image-normalised
+  // coordinates (keypoint_xy_of_pixel), for pictures of what the network attends to.
   const torch::Tensor& last_keypoints() const { return keypoints_xy_; }
   const TinyVlaConfig& config() const { return config_; }
 
@@ -65,8 +76,8 @@ class TinyVlaNetImpl : public torch::nn::Module {
   torch::nn::Conv2d keypoint_conv_{nullptr};
   torch::Tensor softmax_log_temperature_;
   torch::nn::Embedding words_{nullptr};
-  torch::nn::Linear proprio_fc_{nullptr}, fc1_{nullptr}, fc2_{nullptr}, to_bins_{nullptr};
-  torch::Tensor bin_projection_, bin_bias_;  // (bin_embed, kBinCentres), (chunk * kActionDims, kBinCentres)
+  torch::nn::Linear proprio_fc_{nullptr}, fc1_{nullptr}, fc2_{nullptr}, to_mixture_{nullptr};
+  torch::Tensor mean_offsets_;               // (mixture_components,): spreads the components' initial means
   torch::Tensor coords_;                     // (1, 2, S, S) CoordConv channels
   torch::Tensor keypoints_xy_;
 };
@@ -74,6 +85,15 @@ TORCH_MODULE(TinyVlaNet);
 
 // The value of each bin centre, (kBinCentres,) float: OpenVLA's centres on [-1, 1].
 torch::Tensor bin_centres();
+
+// Image-normalised coordinates, the keypoints' frame: pixel centre u of a w-pixel-wide image (u = 0 at
+// the left pixel's centre) -> 2 (u + 0.5) / w - 1, so -1 / +1 are the image's outer edges, whatever its
+// resolution; y likewise, down.
+inline double keypoint_xy_of_pixel(double u_px, int size_px) { return 2.0 * (u_px + 0.5) / size_px - 1.0; }
+
+// The image-normalised coordinates of the centres of `cells` feature cells across an image side: cell
+// i spans pixels [i S / cells, (i + 1) S / cells), its centre is at 2 (i + 0.5) / cells - 1. (cells,) float.
+torch::Tensor keypoint_cell_centres(int64_t cells);
 
 // Expected value per (step, dimension) of logits (..., kBinCentres) -> (...,).
 torch::Tensor decode_expectation(const torch::Tensor& logits);

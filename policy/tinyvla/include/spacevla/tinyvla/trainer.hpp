@@ -1,10 +1,14 @@
 // Trains tinyvla on a LoadedDataset (dataset.hpp): AdamW with a cosine learning-rate decay over the
 // planned steps (the epoch count or the wall-clock budget, whichever ends first), soft cross-entropy
-// against Gaussian-smoothed bin targets for every (chunk step, dimension), random-shift (±shift_px,
+// against Gaussian-smoothed bin targets for every (chunk step, dimension), plus keypoint_weight x a
+// heatmap cross-entropy that puts keypoints 0 / 1 / 2 on the grasp mark, the place mark and the TCP
+// (features.hpp KeypointTargets; mark_heatmap_loss), random-shift (±shift_px,
 // border replicated) and mild brightness / contrast augmentation (no hue jitter: it would confuse the
 // green and blue marks), per-epoch validation on the val split:
 //   * val_loss: the same loss on every val_stride-th val frame;
 //   * translation_error_cm: mean 100 ||dp_pred - dp_label|| of the next step (chunk[0], offline);
+//   * grasp_mark_error_px / place_mark_error_px / tcp_keypoint_error_px: keypoint 0 / 1 / 2 to its
+//     target (KeypointTargets), pixels at the input size (when the data has annotations);
 //   * grasp_error_cm / place_error_cm: the paper's event-level action error (docs/DESIGN.md §7), the
 //     same at each val episode's grasp event (the first step whose label closes the gripper) and place
 //     event (the first later step whose label opens it).
@@ -30,7 +34,11 @@ struct TrainOptions {
   double learning_rate = 1e-3;
   double final_learning_rate = 5e-5;
   double weight_decay = 1e-4;
-  int shift_px = 3;
+  // +-2 px at 128² is about +-1 cm on the table: the static camera's pixel -> table mapping is part of
+  // what the network learns, so larger shifts cost aiming precision (the probe's +-4 px at 96² was
+  // +-3 cm); kept non-zero against memorising pixel-exact backgrounds.
+  int shift_px = 2;
+  double keypoint_weight = 1.0;  // 0: keypoints unsupervised
   double brightness = 0.05;   // additive, in [0, 1] intensity units, uniform +-
   double contrast = 0.1;      // multiplicative, uniform 1 +-
   double sigma_bins = 1.5;    // target smoothing
@@ -41,10 +49,13 @@ struct TrainOptions {
 struct EpochRecord {
   int epoch = 0;        // 1-based, counted over all train() calls
   int round = 0;        // DAgger round (0: the demonstrations)
-  double train_loss = 0;
+  double train_loss = 0;       // the action loss (cross-entropy), comparable across keypoint weights
+  double train_keypoint_loss = 0;
   double val_loss = 0;
   double translation_error_cm = 0;
   double grasp_error_cm = 0, place_error_cm = 0;
+  double grasp_mark_error_px = -1, place_mark_error_px = -1;  // -1: no val frame shows that mark
+  double tcp_keypoint_error_px = -1;
   double samples_per_s = 0;
   double elapsed_s = 0;  // since the trainer was made
   double learning_rate = 0;
@@ -60,6 +71,14 @@ struct TrainProgress {
   double samples_per_s = 0;
   double eta_s = 0;
 };
+
+// The keypoint loss: keypoint k's softmax over the feature cells, log_maps (B, K, H, W), against a
+// Gaussian of sigma_cells cells around target k, marks (B, 2 T) image-normalised (KeypointTargets), NaN
+// where the frame does not show it: cross-entropy, averaged over the (frame, target) pairs that have
+// one; 0 when none has. Why a heatmap and not a distance on the expected position: a fresh network's maps are
+// flat, and the expectation's gradient is then ~1/cells per logit; the cross-entropy's is O(1) on the
+// cells around the mark, so the keypoint finds it in a few hundred steps instead of many thousand.
+torch::Tensor mark_heatmap_loss(const torch::Tensor& log_maps, const torch::Tensor& marks, double sigma_cells = 1.0);
 
 class Trainer {
  public:
@@ -96,8 +115,9 @@ class Trainer {
   };
   void rebuild_index();
   void fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8, torch::Tensor& proprio,
-                  torch::Tensor& words, torch::Tensor& targets);
+                  torch::Tensor& words, torch::Tensor& targets, torch::Tensor& marks);
   torch::Tensor loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
+
 
   TinyVlaConfig config_;
   LoadedDataset data_;
