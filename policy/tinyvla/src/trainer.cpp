@@ -115,26 +115,21 @@ torch::Tensor Trainer::loss_of(const torch::Tensor& logits, const torch::Tensor&
 }
 
 torch::Tensor mark_heatmap_loss(const torch::Tensor& log_maps, const torch::Tensor& marks, double sigma_cells) {
+  // One vectorised pass over the T supervised keypoints (no per-keypoint gathers: index_select and its
+  // backward over the (B, K, H, W) maps cost as much as the rest of the step).
   const int64_t H = log_maps.size(2), W = log_maps.size(3);
+  const int64_t T = std::min<int64_t>(marks.size(1) / 2, log_maps.size(1));
+  const auto xy = marks.narrow(1, 0, 2 * T).view({marks.size(0), T, 2});
+  const auto mx = xy.select(2, 0), my = xy.select(2, 1);  // (B, T)
+  const auto valid = (torch::isfinite(mx) & torch::isfinite(my)).to(torch::kFloat);
+  const auto pairs = valid.sum();
   const auto xs = keypoint_cell_centres(W), ys = keypoint_cell_centres(H);
   const double sx = sigma_cells * 2.0 / double(W), sy = sigma_cells * 2.0 / double(H);
-  torch::Tensor total = torch::zeros({}, torch::kFloat);
-  int64_t pairs = 0;
-  for (int k = 0; k < marks.size(1) / 2 && k < log_maps.size(1); ++k) {
-    const auto mx = marks.select(1, 2 * k), my = marks.select(1, 2 * k + 1);  // (B,)
-    const auto valid = torch::isfinite(mx) & torch::isfinite(my);
-    const int64_t n = valid.sum().item<int64_t>();
-    if (n == 0) continue;
-    const auto idx = valid.nonzero().squeeze(1);
-    const auto gx = torch::exp(-(xs.view({1, W}) - mx.index_select(0, idx).view({-1, 1})).pow(2) / (2 * sx * sx));
-    const auto gy = torch::exp(-(ys.view({1, H}) - my.index_select(0, idx).view({-1, 1})).pow(2) / (2 * sy * sy));
-    auto target = gy.unsqueeze(2) * gx.unsqueeze(1);  // (n, H, W)
-    target = target / target.sum({1, 2}, true).clamp_min(1e-12);
-    const auto lp = log_maps.select(1, k).index_select(0, idx);  // (n, H, W): select first, copy one map per frame
-    total = total - (target * lp).sum();
-    pairs += n;
-  }
-  return pairs ? total / double(pairs) : total;
+  const auto gx = torch::exp(-(xs.view({1, 1, W}) - torch::nan_to_num(mx, 0.0).unsqueeze(-1)).pow(2) / (2 * sx * sx));
+  const auto gy = torch::exp(-(ys.view({1, 1, H}) - torch::nan_to_num(my, 0.0).unsqueeze(-1)).pow(2) / (2 * sy * sy));
+  auto target = gy.unsqueeze(3) * gx.unsqueeze(2);  // (B, T, H, W)
+  target = target / target.sum({2, 3}, true).clamp_min(1e-12) * valid.view({-1, T, 1, 1});
+  return -(target * log_maps.narrow(1, 0, T)).sum() / pairs.clamp_min(1.0);
 }
 
 void Trainer::train(const TrainOptions& options, const std::function<void(EpochRecord&)>& on_epoch,
