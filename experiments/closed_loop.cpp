@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <unistd.h>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "spacevla/anchor_server/engine.hpp"
@@ -25,6 +26,21 @@ int ClosedLoopSummary::grasp_successes() const {
   for (const auto& e : episodes) n += e.grasp_success ? 1 : 0;
   return n;
 }
+nlohmann::json episode_json(const ClosedLoopEpisode& e) {
+  return {{"seed", e.seed},
+          {"object", e.object},
+          {"affordance", e.affordance},
+          {"grasp_success", e.grasp_success},
+          {"full_success", e.full_success},
+          {"grasp_distance_m", e.grasp_distance_m},
+          {"place_distance_m", e.place_distance_m},
+          {"closest_to_grasp_m", e.closest_to_grasp_m},
+          {"first_close_from_grasp_m", e.first_close_from_grasp_m},
+          {"steps", e.steps},
+          {"end", e.end_reason},
+          {"message", e.message}};
+}
+
 double ClosedLoopSummary::success_rate() const {
   return episodes.empty() ? 0.0 : double(full_successes()) / double(episodes.size());
 }

@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,9 @@ struct ClosedLoopSummary {
   int grasp_successes() const;
   double success_rate() const;
 };
+
+// One episode's record as JSON (training.json's closed-loop checks, spacevla rollout --json).
+nlohmann::json episode_json(const ClosedLoopEpisode& e);
 
 ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const ClosedLoopOptions& options,
                                   const std::function<void(const ClosedLoopEpisode&)>& on_episode = {});

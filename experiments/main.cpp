@@ -160,7 +160,8 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--shift-px", train.train.shift_px, "random-shift augmentation, +- pixels at the input size")
       ->capture_default_str();
   train_cmd->add_option("--keypoint-weight", train.train.keypoint_weight,
-                        "weight of the loss that puts keypoints 0 / 1 on the grasp / place marks (0: off)")
+                        "weight of the loss that puts keypoints 0 / 1 / 2 on the grasp mark, the place mark and the "
+                        "TCP's image (0: off)")
       ->capture_default_str();
   train_cmd->add_option("--mixture", train.model.mixture_components, "Gaussians per action dimension in the bin head")
       ->capture_default_str();
@@ -229,13 +230,7 @@ int main(int argc, char** argv) {
                 s.episodes.size(), s.grasp_successes(), s.episodes.size());
     if (!rollout_json.empty()) {
       nlohmann::json rows = nlohmann::json::array();
-      for (const auto& e : s.episodes)
-        rows.push_back({{"seed", e.seed}, {"object", e.object}, {"affordance", e.affordance},
-                        {"grasp_success", e.grasp_success}, {"full_success", e.full_success},
-                        {"grasp_distance_m", e.grasp_distance_m}, {"place_distance_m", e.place_distance_m},
-                        {"closest_to_grasp_m", e.closest_to_grasp_m},
-                        {"first_close_from_grasp_m", e.first_close_from_grasp_m}, {"steps", e.steps},
-                        {"end", e.end_reason}, {"message", e.message}});
+      for (const auto& e : s.episodes) rows.push_back(episode_json(e));
       std::ofstream(rollout_json) << nlohmann::json{{"checkpoint", rollout_checkpoint}, {"camera", rollout_camera},
                                                     {"full_success", s.full_successes()},
                                                     {"grasp_success", s.grasp_successes()}, {"episodes", rows}}

@@ -225,12 +225,7 @@ int run_train(const TrainCommandOptions& o) {
     torch::set_num_threads(std::max(1, o.threads));
     r.closed_loop_success = s.success_rate();
     json episodes = json::array();
-    for (const auto& e : s.episodes)
-      episodes.push_back({{"seed", e.seed}, {"object", e.object}, {"affordance", e.affordance},
-                          {"grasp_success", e.grasp_success}, {"full_success", e.full_success},
-                          {"grasp_distance_m", e.grasp_distance_m}, {"place_distance_m", e.place_distance_m},
-                          {"closest_to_grasp_m", e.closest_to_grasp_m},
-                          {"first_close_from_grasp_m", e.first_close_from_grasp_m}, {"steps", e.steps}, {"end", e.end_reason}});
+    for (const auto& e : s.episodes) episodes.push_back(episode_json(e));
     closed_loop_log.push_back({{"epoch", r.epoch}, {"round", r.round}, {"full_success", s.full_successes()},
                                {"grasp_success", s.grasp_successes()}, {"episodes", s.episodes.size()},
                                {"per_episode", episodes}});
