@@ -24,6 +24,7 @@ target_link_libraries(bench_xr PRIVATE spacevla_xr_client spacevla_sim_headset_t
   nlohmann_json::nlohmann_json)
 target_compile_definitions(bench_xr PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}"
   SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
+target_include_directories(bench_xr PRIVATE "${CMAKE_SOURCE_DIR}/xr_client/app/src")  # scene_view.hpp
 add_dependencies(bench_xr sim_headset)
 
 add_executable(bench_policy bench_policy.cpp)

@@ -1,8 +1,11 @@
 // The XR client's per-frame cost at 90 Hz: xrLocateSpace of the aim pose + mapping into the world +
 // the Raycast round trip to the anchor server (loopback), measured inside the real application loop
 // driven by the simulated headset through the OpenXR loader, paced at 90 Hz by the headset. Baseline in
-// the same run: the same rays as bare Raycast round trips at the same 90 Hz pace (no OpenXR). Prints JSON.
-//   bench_xr [seconds=10]
+// the same run: the same rays as bare Raycast round trips at the same 90 Hz pace (no OpenXR).
+// Then the OpenGL session at the headset's default per-eye size: the time per eye to render the view
+// (MuJoCo) and hand it to the swapchain, against the same view rendered by SceneView alone (no OpenXR,
+// no upload) in the same run. Prints JSON.
+//   bench_xr [seconds=10] [render_frames=60]
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -13,8 +16,10 @@
 #include <thread>
 
 #include "bench_scene.hpp"
+#include "scene_view.hpp"
 #include "spacevla/anchor_server/service.hpp"
 #include "spacevla/xr_client/app.hpp"
+#include "spacevla/xr_client/scripted.hpp"
 #include "trace.hpp"
 
 using namespace spacevla;
@@ -162,6 +167,81 @@ int main(int argc, char** argv) {
                               {"ratio_median_vs_baseline", percentile(xr_us, 0.5) / percentile(base_us, 0.5)},
                               {"target_p99_us", 2000},
                               {"meets_target", p99 <= 2000.0}}
+                   .dump(2)
+            << std::endl;
+
+  // ---- the headset view: OpenGL session (EGL binding), as fast as the application goes.
+  const int render_frames = argc > 2 ? std::max(10, std::atoi(argv[2])) : 60;
+  {
+    std::ofstream trace(tmp / "trace_view.txt");
+    for (int k = 0; k <= render_frames; ++k) {
+      Eigen::Vector3d o, d;
+      ray_at(k * 3, &o, &d);
+      sim_headset::TraceSample s;
+      s.t_s = k / 90.0;
+      s.T_stage_head = xr::head_looking_at(options.T_world_stage, Eigen::Vector3d(0.1, -0.6, 0.85),
+                                           Eigen::Vector3d(0.1, 0.0, 0.05));
+      s.T_stage_aim.linear() = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d(0, 0, -1), T_stage_world.linear() * d)
+                                   .toRotationMatrix();
+      s.T_stage_aim.translation() = T_stage_world * o;
+      trace << sim_headset::format_trace_line(s) << "\n";
+    }
+  }
+  ::setenv("SIM_HEADSET_TRACE", (tmp / "trace_view.txt").c_str(), 1);
+  ::unsetenv("SIM_HEADSET_REALTIME");
+  ::unsetenv("SIM_HEADSET_EYE_SIZE");  // the headset's default per-eye size
+  std::cerr << "bench_xr: " << render_frames << " frames of the OpenGL session (both eyes rendered)..." << std::endl;
+  std::vector<double> eye_ms;
+  int eye_px = 0;
+  {
+    xr::AppOptions view_options = options;
+    view_options.graphics = "opengl";
+    view_options.gl_binding = "egl";
+    xr::XrClientApp app(view_options);
+    app.on_frame = [&](const xr::FrameReport& f) {
+      if (f.rendered) eye_ms.push_back(f.render_eyes_ms / 2.0);
+    };
+    const xr::RunResult r = app.run();
+    if (r.exit_code != 0 || eye_ms.empty()) {
+      std::cerr << "bench_xr: the OpenGL session failed (exit " << r.exit_code << ")\n";
+      return 1;
+    }
+    for (const std::string& m : r.messages) {
+      if (m.rfind("headset view: ", 0) == 0) eye_px = std::atoi(m.c_str() + 14);
+    }
+  }
+  // Baseline: the same scene and eye camera through SceneView alone.
+  std::vector<double> view_ms;
+  {
+    xr::AnchorLink link(options.link);
+    v1::Scene scene;
+    if (!link.get_scene(&scene).ok()) return 1;
+    xr::SceneViewOptions vo;
+    vo.assets_dir = SPACEVLA_ASSETS_DIR;
+    vo.width = vo.height = eye_px;
+    xr::SceneView view(scene, vo);
+    const Eigen::Isometry3d T_stage_head = xr::head_looking_at(options.T_world_stage, Eigen::Vector3d(0.1, -0.6, 0.85),
+                                                               Eigen::Vector3d(0.1, 0.0, 0.05));
+    projection::Isometry3d T_world_eye;
+    projection::Intrinsics K;
+    xr::eye_camera(options.T_world_stage, T_stage_head, -0.785398, 0.785398, 0.785398, -0.785398, eye_px, eye_px,
+                   &T_world_eye, &K);
+    xr::ViewOverlay overlay;
+    for (int k = 0; k < render_frames; ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      view.render(T_world_eye, K, overlay);
+      view_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+  }
+  std::sort(eye_ms.begin(), eye_ms.end());
+  std::sort(view_ms.begin(), view_ms.end());
+  std::cout << nlohmann::json{{"benchmark", "xr_headset_view_per_eye"},
+                              {"eye_px", eye_px},
+                              {"frames", eye_ms.size()},
+                              {"per_eye_median_ms", percentile(eye_ms, 0.5)},
+                              {"per_eye_p99_ms", percentile(eye_ms, 0.99)},
+                              {"baseline_scene_view_median_ms", percentile(view_ms, 0.5)},
+                              {"ratio_median_vs_baseline", percentile(eye_ms, 0.5) / percentile(view_ms, 0.5)}}
                    .dump(2)
             << std::endl;
   std::filesystem::remove_all(tmp);

@@ -114,10 +114,13 @@ struct RayAuthored {
 // pose, the controller points a ray in along -approach from 25 cm out at the affordance and selects
 // (grasp anchor), then straight down onto the place spot and selects (place anchor). The scene is
 // deleted again: the episode's own scene carries the runner's (explicit, object-relative) anchors.
+// The headset shows the scene (an OpenGL session on the EGL binding): the user stands at the table's
+// -y side, looking at the object; what it showed at the two selects is written to `out` as
+// headset_grasp_select.png and headset_place_select.png (left eye | right eye), named in *headset_views.
 std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const std::string& address,
                                                   const std::string& token, const std::string& scene_id,
                                                   const sb::EpisodeInfo& episode, const pj::Isometry3d& T_world_object,
-                                                  const fs::path& out) {
+                                                  const fs::path& out, std::vector<std::string>* headset_views) {
   delete_scene(client, scene_id);
   const v1::CreateSceneRequest create = loop::tabletop_scene_request(scene_id, episode.object, T_world_object);
   client.call<v1::CreateSceneRequest, v1::Scene>("CreateScene", &Stub::CreateScene, create);
@@ -138,10 +141,29 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
   xr.radius_m = episode.anchors.grasp_radius_m;
   xr.place_radius_m = episode.anchors.place_radius_m;
   xr.quiet = true;
+  xr_client::ScriptedHeadset headset;
+  const pj::Vector3d look_at = 0.5 * (p_grasp + p_place);
+  headset.head_world = pj::Vector3d(look_at.x(), look_at.y() - 0.55, 0.75);
+  headset.look_at_world = look_at;
+  headset.capture_dir = (out / "headset").string();
+  headset.eye_px = 480;
+  fs::remove_all(headset.capture_dir);
   std::ostringstream xr_out;
   const xr_client::RunResult run =
-      xr_client::run_scripted_selection(xr, rays, (out / "headset_trace.txt").string(), xr_out, std::cerr);
+      xr_client::run_scripted_selection(xr, rays, (out / "headset_trace.txt").string(), xr_out, std::cerr, headset);
   delete_scene(client, scene_id);
+  // The two select frames, under names a person finds (captures.jsonl stays beside them).
+  std::vector<fs::path> shots;
+  for (const auto& e : fs::directory_iterator(headset.capture_dir)) {
+    if (e.path().extension() == ".png") shots.push_back(e.path());
+  }
+  std::sort(shots.begin(), shots.end());
+  const char* names[] = {"headset_grasp_select.png", "headset_place_select.png"};
+  headset_views->clear();
+  for (size_t i = 0; i < shots.size() && i < 2; ++i) {
+    fs::rename(shots[i], out / names[i]);
+    headset_views->push_back(names[i]);
+  }
   if (run.exit_code != 0 || run.anchors.size() != 2) {
     throw std::runtime_error("XR authoring on the simulated headset made " + std::to_string(run.anchors.size()) +
                              " anchors (exit " + std::to_string(run.exit_code) + "), expected 2");
@@ -285,6 +307,7 @@ int run_demo(const DemoOptions& options) {
   double render_ms_total = 0, render_ms_max = 0, step_ms_total = 0;
   int rendered = 0, first_post_grasp = -1;
   std::pair<RayAuthored, RayAuthored> authored;
+  std::vector<std::string> headset_views;
   auto t_step = Clock::now();
 
   // The episode runner marks every observation (timed per step: mark_ms), the expert acts on it.
@@ -297,7 +320,11 @@ int run_demo(const DemoOptions& options) {
     std::cout << "episode: seed " << episode.seed << ", " << episode.object << " '" << episode.affordance << "', "
               << options.camera << " camera, " << options.width << "x" << options.height << ", mode "
               << options.mode << "; expert step " << options.expert_step_m << " m\n";
-    authored = author_by_ray(client, address, options.token, "demo_authoring", episode, s.observation().T_world_object, out);
+    authored = author_by_ray(client, address, options.token, "demo_authoring", episode, s.observation().T_world_object, out,
+                             &headset_views);
+    std::cout << "  headset view at the two selects (left eye | right eye):";
+    for (const std::string& v : headset_views) std::cout << " " << (out / v).string();
+    std::cout << "\n";
     for (const auto* a : {&authored.first, &authored.second}) {
       const v1::Anchor& explicit_anchor =
           a->anchor.kind() == v1::GRASP ? marker.grasp_anchor() : marker.place_anchor();
@@ -442,6 +469,7 @@ int run_demo(const DemoOptions& options) {
         {"video_frames", video.frames_written()},
         {"video_fps", kControlHz},
         {"contact_sheet", "contact_sheet.png"},
+        {"headset_views", headset_views},
         {"contact_sheet_tiles", tiles.size()},
         {"contact_sheet_size", {sheet.cols, sheet.rows}}}},
       {"frames", frame_rows}};

@@ -13,6 +13,7 @@ PACKAGES=(
   libtorch-dev                             # tinyvla, the learned policy (libtorch 1.13, CPU)
   libmujoco-dev libqhull-dev                # MuJoCo's CMake target names /usr/include/libqhull_r
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri libosmesa6-dev   # headless GL through Mesa
+  libx11-dev libglx-mesa0 libpng-dev xvfb    # the XR client's OpenGL session: GLX binding (tested under Xvfb), headset PNGs
   python3 python3-grpcio python3-protobuf   # the example remote client
   libcli11-dev nlohmann-json3-dev           # command lines, JSON (benchmarks, asset manifest)
   openssl                                   # the TLS test makes a self-signed certificate

@@ -6,10 +6,11 @@ set(xr_test_defs
   SPACEVLA_XR_BIN="$<TARGET_FILE:spacevla_xr>"
   SIM_HEADSET_MANIFEST="${SIM_HEADSET_MANIFEST}")
 
-add_executable(xr_client_tests trace_test.cpp calibration_test.cpp selection_test.cpp runtime_test.cpp app_test.cpp)
+add_executable(xr_client_tests trace_test.cpp calibration_test.cpp selection_test.cpp runtime_test.cpp app_test.cpp
+  graphics_test.cpp)
 target_include_directories(xr_client_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/..")
 target_link_libraries(xr_client_tests PRIVATE
-  spacevla_xr_client spacevla_sim_headset_trace spacevla_anchor_core GTest::gtest_main)
+  spacevla_xr_client spacevla_sim_headset_trace spacevla_anchor_core opencv_imgcodecs opencv_imgproc GTest::gtest_main)
 target_compile_definitions(xr_client_tests PRIVATE ${xr_test_defs})
 # The tests load the runtime through its manifest and spawn the binaries.
 add_dependencies(xr_client_tests sim_headset anchor_server spacevla_xr)

@@ -483,16 +483,23 @@ TEST_F(AppTest, EveryControllerProfileSelects) {
   }
 }
 
-TEST_F(AppTest, ARuntimeWithoutHeadlessSessionsIsRefusedClearly) {
+// --graphics headless against a runtime that needs graphics (without it, auto opens an OpenGL session:
+// graphics_test.cpp).
+TEST_F(AppTest, HeadlessAskedOfARuntimeWithoutHeadlessSessionsIsRefusedClearly) {
   TraceBuilder t = trace();
   t.aim(0.0, kSkyOrigin, kSkyDir);
   t.write(trace_file());
   ::setenv("SIM_HEADSET_NO_HEADLESS", "1", 1);
+  AppOptions o = options();
+  o.graphics = "headless";
   std::ostringstream out, err;
-  XrClientApp app(options(), out, err);
+  XrClientApp app(o, out, err);
   const RunResult r = app.run();
   EXPECT_EQ(r.exit_code, kExitNoHeadless);
-  EXPECT_NE(err.str().find("the runtime offers no XR_MND_headless"), std::string::npos) << err.str();
+  EXPECT_NE(err.str().find("--graphics headless: the runtime offers no XR_MND_headless (it offers "
+                           "XR_KHR_opengl_enable: try --graphics opengl)"),
+            std::string::npos)
+      << err.str();
 }
 
 }  // namespace

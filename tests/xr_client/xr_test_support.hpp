@@ -159,7 +159,8 @@ inline void set_xr_env(const std::string& validation_file, const std::map<std::s
   ::setenv("XR_CORE_VALIDATION_FILE_NAME", validation_file.c_str(), 1);
   for (const char* k : {"SIM_HEADSET_TRACE", "SIM_HEADSET_REALTIME", "SIM_HEADSET_FAIL_CREATE_SESSION",
                         "SIM_HEADSET_HAPTICS_LOG", "SIM_HEADSET_PROFILE", "SIM_HEADSET_NO_HEADLESS",
-                        "SIM_HEADSET_UNFOCUSED"})
+                        "SIM_HEADSET_UNFOCUSED", "SIM_HEADSET_CAPTURE_DIR", "SIM_HEADSET_CAPTURE",
+                        "SIM_HEADSET_EYE_SIZE"})
     ::unsetenv(k);
   for (const auto& [k, v] : headset) ::setenv(k.c_str(), v.c_str(), 1);
 }
@@ -169,14 +170,21 @@ inline void set_xr_env(const std::string& validation_file, const std::map<std::s
 // Builds a trace of aim rays given in the robot world (mapped into STAGE with T_world_stage).
 class TraceBuilder {
  public:
-  explicit TraceBuilder(const Eigen::Isometry3d& T_world_stage) : T_stage_world_(T_world_stage.inverse()) {}
+  explicit TraceBuilder(const Eigen::Isometry3d& T_world_stage) : T_stage_world_(T_world_stage.inverse()) {
+    T_stage_head_.translation() = Eigen::Vector3d(0.0, 1.6, 0.4);
+  }
+  // The head pose (STAGE) of the samples added after this call (default: at (0, 1.6, 0.4), level).
+  TraceBuilder& head(const Eigen::Isometry3d& T_stage_head) {
+    T_stage_head_ = T_stage_head;
+    return *this;
+  }
 
   // Holds the aim ray (world origin + direction) from t_s on.
   TraceBuilder& aim(double t_s, const Eigen::Vector3d& origin_world, const Eigen::Vector3d& direction_world,
                     bool select = false, bool undo = false, bool tracked = true) {
     sim_headset::TraceSample s;
     s.t_s = t_s;
-    s.T_stage_head.translation() = Eigen::Vector3d(0.0, 1.6, 0.4);
+    s.T_stage_head = T_stage_head_;
     const Eigen::Vector3d dir_stage = (T_stage_world_.linear() * direction_world).normalized();
     s.T_stage_aim.linear() = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d(0, 0, -1), dir_stage).toRotationMatrix();
     s.T_stage_aim.translation() = T_stage_world_ * origin_world;
@@ -204,7 +212,22 @@ class TraceBuilder {
 
  private:
   Eigen::Isometry3d T_stage_world_;
+  Eigen::Isometry3d T_stage_head_ = Eigen::Isometry3d::Identity();
   std::string lines_;
+};
+
+// An X server for the Xlib (GLX) binding: Xvfb on a free display (-displayfd), killed on destruction.
+class Xvfb {
+ public:
+  Xvfb() : child_("/usr/bin/Xvfb", {"-displayfd", "1", "-screen", "0", "64x64x24", "-nolisten", "tcp"}) {
+    display_ = ":" + child_.wait_for_line("");
+    if (display_ == ":") throw std::runtime_error("Xvfb did not start: " + child_.read_stderr());
+  }
+  const std::string& display() const { return display_; }
+
+ private:
+  Child child_;
+  std::string display_;
 };
 
 }  // namespace spacevla::xr_client::testing

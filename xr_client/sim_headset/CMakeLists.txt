@@ -1,11 +1,15 @@
 # sim_headset: our OpenXR runtime (a shared library the loader dlopens) and its manifest. It depends on
-# the OpenXR headers and Eigen only: never on the application, never on the loader.
+# the OpenXR headers, Eigen and libpng only: never on the application, never on the loader.
 add_library(spacevla_sim_headset_trace STATIC trace.cpp profiles.cpp)
 target_include_directories(spacevla_sim_headset_trace PUBLIC .)
 target_link_libraries(spacevla_sim_headset_trace PUBLIC Eigen3::Eigen)
 
-add_library(sim_headset MODULE runtime.cpp)
-target_link_libraries(sim_headset PRIVATE spacevla_sim_headset_trace OpenXR::headers Threads::Threads)
+# gl_binding: the application's GL context (GLX or EGL), reached through the binding's proc-address
+# function; libpng writes the captured frames. X11 / GL / EGL headers only: no GL library is linked.
+find_package(PNG REQUIRED)
+add_library(sim_headset MODULE runtime.cpp gl_binding.cpp)
+target_link_libraries(sim_headset PRIVATE spacevla_sim_headset_trace OpenXR::headers Threads::Threads PNG::PNG
+  ${CMAKE_DL_LIBS})
 # Only xrNegotiateLoaderRuntimeInterface is exported; everything else is reached through
 # xrGetInstanceProcAddr (and must not interpose on the loader's own xr* symbols).
 set_target_properties(sim_headset PROPERTIES C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden

@@ -3,9 +3,11 @@
 // manifest (XR_RUNTIME_JSON) and negotiates through xrNegotiateLoaderRuntimeInterface, the only
 // exported symbol; every other entry point is reached through xrGetInstanceProcAddr.
 //
-// It offers XR_MND_headless (sessions without a graphics binding; no swapchain formats) and
-// XR_EXT_conformance_automation (tests inject the right controller's buttons and pose instead of the
-// trace's once they set the device active). Handles are
+// It offers XR_MND_headless (sessions without a graphics binding; no swapchain formats),
+// XR_KHR_opengl_enable with the Xlib (GLX) binding and XR_MNDX_egl_enable with the EGL binding
+// (sessions that submit projection layers from GL swapchains, which it can save as PNGs: what the
+// headset showed), and XR_EXT_conformance_automation (tests inject the right controller's buttons and
+// pose instead of the trace's once they set the device active). Handles are
 // opaque ids looked up in per-type tables, so a stale or forged handle is XR_ERROR_HANDLE_INVALID,
 // never a crash; structure types are checked on every input and output struct.
 //
@@ -19,6 +21,12 @@
 //   SIM_HEADSET_NO_HEADLESS=1         do not offer XR_MND_headless (a runtime that needs graphics)
 //   SIM_HEADSET_UNFOCUSED=t0,t1       the session loses input focus from trace time t0 to t1 (seconds), as
 //                                     when the user opens the system menu: FOCUSED -> VISIBLE -> FOCUSED
+//   SIM_HEADSET_EYE_SIZE=WxH          recommended per-eye image size (default 1024x1024; fov 90 x 90 deg)
+//   SIM_HEADSET_CAPTURE_DIR=dir       save submitted frames there: one PNG, left eye | right eye, per
+//                                     captured frame, and a line in dir/captures.jsonl (graphics sessions)
+//   SIM_HEADSET_CAPTURE=select|all    which frames: those in which the trace's select goes down (default;
+//                                     the application shows the ray, the hit and the anchor it placed),
+//                                     or every frame
 #define XR_NO_PROTOTYPES 1
 #include <openxr/openxr.h>
 #include <openxr/openxr_reflection.h>
@@ -28,6 +36,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cerrno>
 #include <cstring>
 #include <deque>
 #include <fstream>
@@ -39,6 +48,12 @@
 #include <unordered_map>
 #include <vector>
 
+#define XR_USE_GRAPHICS_API_OPENGL 1  // the GL swapchain structs only: no GL or window-system header
+#include <openxr/openxr_platform.h>
+
+#include <sys/stat.h>
+
+#include "gl_binding.hpp"
 #include "loader_negotiation.hpp"
 #include "profiles.hpp"
 #include "trace.hpp"
@@ -51,7 +66,10 @@ namespace {
 constexpr XrSystemId kSystemId = 1;
 constexpr XrTime kPeriodNs = 11'111'111;  // 90 Hz
 constexpr XrTime kDeterministicEpochNs = 1'000'000'000;
-constexpr uint32_t kEyeWidth = 1024, kEyeHeight = 1024;
+constexpr uint32_t kDefaultEyeSide = 1024;
+constexpr uint32_t kMaxImageSide = 4096;
+constexpr uint32_t kSwapchainImages = 3;
+const char* const kEglEnableExtension = "XR_MNDX_egl_enable";  // its macros need EGL headers
 constexpr double kHalfIpdM = 0.032;
 constexpr float kHalfFovRad = 0.785398f;
 const char* const kRuntimeName = "SpaceVLA sim_headset";
@@ -71,6 +89,10 @@ struct Options {
   std::string profile = "/interaction_profiles/khr/simple_controller";
   bool offer_headless = true;
   double unfocused_from_s = -1.0, unfocused_until_s = -1.0;
+  uint32_t eye_width = kDefaultEyeSide, eye_height = kDefaultEyeSide;
+  bool eye_size_ok = true;
+  std::string capture_dir;
+  std::string capture = "select";
 
   static Options from_env() {
     Options o;
@@ -85,6 +107,16 @@ struct Options {
         std::sscanf(unfocused.c_str(), "%lf,%lf", &o.unfocused_from_s, &o.unfocused_until_s) != 2) {
       o.unfocused_from_s = o.unfocused_until_s = -2.0;  // reported at xrCreateInstance
     }
+    const std::string eye = env_or("SIM_HEADSET_EYE_SIZE", "");
+    if (!eye.empty()) {
+      unsigned w = 0, h = 0;
+      char extra = 0;
+      o.eye_size_ok = std::sscanf(eye.c_str(), "%ux%u%c", &w, &h, &extra) == 2 && w >= 16 && h >= 16 &&
+                      w <= kMaxImageSide && h <= kMaxImageSide;
+      if (o.eye_size_ok) o.eye_width = w, o.eye_height = h;
+    }
+    o.capture_dir = env_or("SIM_HEADSET_CAPTURE_DIR", "");
+    o.capture = env_or("SIM_HEADSET_CAPTURE", o.capture);
     return o;
   }
 };
@@ -134,8 +166,21 @@ struct Automation {
   std::map<std::string, std::pair<uint64_t, Eigen::Isometry3d>> poses;  // pose source -> (space, pose in it)
 };
 
+// A GL swapchain: textures made in the application's context, the spec's acquire -> wait -> release cycle.
+struct SwapchainObj {
+  uint64_t session = 0;
+  int64_t format = 0;
+  uint32_t width = 0, height = 0;
+  std::vector<uint32_t> textures;
+  std::deque<uint32_t> acquired;   // acquired, in order; the front one is waited / released next
+  bool front_waited = false;
+  uint32_t next_index = 0;
+  int64_t last_released = -1;      // the image a layer refers to
+};
+
 struct SessionObj {
   uint64_t instance = 0;
+  std::unique_ptr<GlBinding> gl;  // null: headless
   Automation automation;
   XrSessionState state = XR_SESSION_STATE_UNKNOWN;
   bool running = false;
@@ -149,6 +194,9 @@ struct SessionObj {
   XrTime t0 = 0;              // display time of trace time 0
   XrTime last_display = 0;    // the latest predicted display time
   std::chrono::steady_clock::time_point wall_t0;
+  // What the headset showed (SIM_HEADSET_CAPTURE_DIR).
+  bool select_was_down = false;
+  int64_t frames_ended = 0, frames_with_layers = 0, captures = 0;
 };
 
 struct HapticRecord {
@@ -163,6 +211,9 @@ struct InstanceObj {
   Trace trace = Trace::at_rest();
   bool headless = false;
   bool automation = false;  // XR_EXT_conformance_automation enabled
+  bool opengl = false;      // XR_KHR_opengl_enable enabled
+  bool egl = false;         // XR_MNDX_egl_enable enabled (with XR_KHR_opengl_enable)
+  bool gl_requirements_queried = false;
   bool system_queried = false;
   int session_failures_left = 0;
   uint64_t session = 0;
@@ -181,6 +232,7 @@ std::map<uint64_t, std::unique_ptr<SessionObj>> g_sessions;
 std::map<uint64_t, std::unique_ptr<SpaceObj>> g_spaces;
 std::map<uint64_t, std::unique_ptr<ActionSetObj>> g_action_sets;
 std::map<uint64_t, std::unique_ptr<ActionObj>> g_actions;
+std::map<uint64_t, std::unique_ptr<SwapchainObj>> g_swapchains;
 
 template <typename H>
 uint64_t id_of(H handle) {
@@ -385,6 +437,14 @@ std::vector<XrExtensionProperties> offered_extensions() {
     p.extensionVersion = XR_MND_headless_SPEC_VERSION;
     out.push_back(p);
   }
+  XrExtensionProperties gl{XR_TYPE_EXTENSION_PROPERTIES};
+  std::snprintf(gl.extensionName, sizeof gl.extensionName, "%s", XR_KHR_OPENGL_ENABLE_EXTENSION_NAME);
+  gl.extensionVersion = XR_KHR_opengl_enable_SPEC_VERSION;
+  out.push_back(gl);
+  XrExtensionProperties egl{XR_TYPE_EXTENSION_PROPERTIES};
+  std::snprintf(egl.extensionName, sizeof egl.extensionName, "%s", kEglEnableExtension);
+  egl.extensionVersion = 1;
+  out.push_back(egl);
   XrExtensionProperties a{XR_TYPE_EXTENSION_PROPERTIES};
   std::snprintf(a.extensionName, sizeof a.extensionName, "%s", XR_EXT_CONFORMANCE_AUTOMATION_EXTENSION_NAME);
   a.extensionVersion = XR_EXT_conformance_automation_SPEC_VERSION;
@@ -434,9 +494,29 @@ XRAPI_ATTR XrResult XRAPI_CALL CreateInstance(const XrInstanceCreateInfo* info, 
       inst->headless = true;
     } else if (name == XR_EXT_CONFORMANCE_AUTOMATION_EXTENSION_NAME) {
       inst->automation = true;
+    } else if (name == XR_KHR_OPENGL_ENABLE_EXTENSION_NAME) {
+      inst->opengl = true;
+    } else if (name == kEglEnableExtension) {
+      inst->egl = true;
     } else {
       return XR_ERROR_EXTENSION_NOT_PRESENT;
     }
+  }
+  if (inst->egl && !inst->opengl) {
+    log_error("XR_MNDX_egl_enable needs XR_KHR_opengl_enable enabled as well");
+    return XR_ERROR_EXTENSION_NOT_PRESENT;  // 1.0 has no EXTENSION_DEPENDENCY_NOT_ENABLED
+  }
+  if (!inst->options.eye_size_ok) {
+    log_error("SIM_HEADSET_EYE_SIZE=" + env_or("SIM_HEADSET_EYE_SIZE", "") + " is not WxH within [16, 4096]");
+    return XR_ERROR_INITIALIZATION_FAILED;
+  }
+  if (inst->options.capture != "select" && inst->options.capture != "all") {
+    log_error("SIM_HEADSET_CAPTURE=" + inst->options.capture + " is not select or all");
+    return XR_ERROR_INITIALIZATION_FAILED;
+  }
+  if (!inst->options.capture_dir.empty() && ::mkdir(inst->options.capture_dir.c_str(), 0755) != 0 && errno != EEXIST) {
+    log_error("SIM_HEADSET_CAPTURE_DIR=" + inst->options.capture_dir + ": cannot create it (" + std::strerror(errno) + ")");
+    return XR_ERROR_INITIALIZATION_FAILED;
   }
   if (inst->options.unfocused_from_s == -2.0) {
     log_error("SIM_HEADSET_UNFOCUSED=" + env_or("SIM_HEADSET_UNFOCUSED", "") + " is not 't0,t1' (trace seconds)");
@@ -465,6 +545,15 @@ XRAPI_ATTR XrResult XRAPI_CALL CreateInstance(const XrInstanceCreateInfo* info, 
 }
 
 void destroy_session_locked(uint64_t id) {
+  auto session = g_sessions.find(id);
+  for (auto it = g_swapchains.begin(); it != g_swapchains.end();) {
+    if (it->second->session != id) {
+      ++it;
+      continue;
+    }
+    if (session != g_sessions.end() && session->second->gl) session->second->gl->delete_textures(it->second->textures);
+    it = g_swapchains.erase(it);
+  }
   for (auto it = g_spaces.begin(); it != g_spaces.end();) {
     it = it->second->session == id ? g_spaces.erase(it) : std::next(it);
   }
@@ -641,7 +730,8 @@ XRAPI_ATTR XrResult XRAPI_CALL EnumerateViewConfigurationViews(XrInstance instan
                                                                XrViewConfigurationType view, uint32_t capacity,
                                                                uint32_t* count, XrViewConfigurationView* views) {
   std::lock_guard<std::mutex> lock(g_mutex);
-  if (!lookup(g_instances, instance)) return XR_ERROR_HANDLE_INVALID;
+  InstanceObj* inst = lookup(g_instances, instance);
+  if (!inst) return XR_ERROR_HANDLE_INVALID;
   if (system != kSystemId) return XR_ERROR_SYSTEM_INVALID;
   if (view != XR_VIEW_CONFIGURATION_TYPE_PRIMARY_STEREO) return XR_ERROR_VIEW_CONFIGURATION_TYPE_UNSUPPORTED;
   if (count == nullptr) return XR_ERROR_VALIDATION_FAILURE;
@@ -651,10 +741,10 @@ XRAPI_ATTR XrResult XRAPI_CALL EnumerateViewConfigurationViews(XrInstance instan
   if (views == nullptr) return XR_ERROR_VALIDATION_FAILURE;
   for (int i = 0; i < 2; ++i) {
     CHECK_TYPE(&views[i], XR_TYPE_VIEW_CONFIGURATION_VIEW);
-    views[i].recommendedImageRectWidth = kEyeWidth;
-    views[i].recommendedImageRectHeight = kEyeHeight;
-    views[i].maxImageRectWidth = 4096;
-    views[i].maxImageRectHeight = 4096;
+    views[i].recommendedImageRectWidth = inst->options.eye_width;
+    views[i].recommendedImageRectHeight = inst->options.eye_height;
+    views[i].maxImageRectWidth = kMaxImageSide;
+    views[i].maxImageRectHeight = kMaxImageSide;
     views[i].recommendedSwapchainSampleCount = 1;
     views[i].maxSwapchainSampleCount = 4;
   }
@@ -670,12 +760,17 @@ XRAPI_ATTR XrResult XRAPI_CALL CreateSession(XrInstance instance, const XrSessio
   CHECK_TYPE(info, XR_TYPE_SESSION_CREATE_INFO);
   if (session == nullptr) return XR_ERROR_VALIDATION_FAILURE;
   if (info->systemId != kSystemId) return XR_ERROR_SYSTEM_INVALID;
-  // Any graphics binding in the chain: this headset has no compositor to take it.
-  for (auto* n = static_cast<const XrBaseInStructure*>(info->next); n != nullptr; n = n->next) {
-    (void)n;
-    return XR_ERROR_GRAPHICS_DEVICE_INVALID;
+  SessionBinding binding = binding_from_chain(info->next, inst->opengl, inst->egl);
+  if (binding.result != XR_SUCCESS) {
+    log_error(binding.message);
+    return binding.result;
   }
-  if (!inst->headless) return XR_ERROR_GRAPHICS_DEVICE_INVALID;  // no binding needs XR_MND_headless
+  if (binding.binding) {
+    // XR_KHR_opengl_enable: the application must have asked what GL it needs before it makes a session.
+    if (!inst->gl_requirements_queried) return XR_ERROR_GRAPHICS_REQUIREMENTS_CALL_MISSING;
+  } else if (!inst->headless) {
+    return XR_ERROR_GRAPHICS_DEVICE_INVALID;  // no binding needs XR_MND_headless
+  }
   if (inst->session != 0) return XR_ERROR_LIMIT_REACHED;
   if (inst->session_failures_left > 0) {
     --inst->session_failures_left;
@@ -686,6 +781,7 @@ XRAPI_ATTR XrResult XRAPI_CALL CreateSession(XrInstance instance, const XrSessio
   }
   auto s = std::make_unique<SessionObj>();
   s->instance = id_of(instance);
+  s->gl = std::move(binding.binding);
   const uint64_t id = g_next_id++;
   SessionObj& ref = *s;
   g_sessions.emplace(id, std::move(s));
@@ -813,6 +909,53 @@ XRAPI_ATTR XrResult XRAPI_CALL BeginFrame(XrSession session, const XrFrameBeginI
   return XR_SUCCESS;
 }
 
+// Saves the two views of `layer` side by side (left | right) as PNG and appends a line to
+// captures.jsonl. A failure is reported on stderr once and ends capturing: the frame still counts.
+void capture_frame(InstanceObj& inst, SessionObj& s, const XrCompositionLayerProjection& layer, XrTime display,
+                   const char* reason) {
+  std::vector<uint8_t> eye[2];
+  int w[2] = {0, 0}, h[2] = {0, 0};
+  std::string error;
+  for (int v = 0; v < 2; ++v) {
+    const XrSwapchainSubImage& sub = layer.views[v].subImage;
+    const SwapchainObj& sc = *lookup(g_swapchains, sub.swapchain);
+    w[v] = sub.imageRect.extent.width;
+    h[v] = sub.imageRect.extent.height;
+    if (!s.gl->read_rgba(sc.textures[static_cast<size_t>(sc.last_released)], sc.width, sc.height, sub.imageRect.offset.x,
+                         sub.imageRect.offset.y, w[v], h[v], &eye[v], &error)) {
+      log_error("capture stopped: " + error);
+      inst.options.capture_dir.clear();
+      return;
+    }
+  }
+  const int width = w[0] + w[1], height = std::max(h[0], h[1]);
+  std::vector<uint8_t> both(static_cast<size_t>(width) * height * 4, 0);
+  for (int v = 0; v < 2; ++v) {
+    const int x0 = v == 0 ? 0 : w[0];
+    for (int r = 0; r < h[v]; ++r) {
+      std::memcpy(both.data() + (static_cast<size_t>(r) * width + x0) * 4, eye[v].data() + static_cast<size_t>(r) * w[v] * 4,
+                  static_cast<size_t>(w[v]) * 4);
+    }
+  }
+  char name[64];
+  std::snprintf(name, sizeof name, "frame_%06lld.png", static_cast<long long>(s.frames_ended - 1));
+  const std::string path = inst.options.capture_dir + "/" + name;
+  if (!write_png_rgb(path, both, width, height, &error)) {
+    log_error("capture stopped (SIM_HEADSET_CAPTURE_DIR): " + error);
+    inst.options.capture_dir.clear();
+    return;
+  }
+  ++s.captures;
+  std::ofstream log(inst.options.capture_dir + "/captures.jsonl", std::ios::app);
+  char line[320];
+  std::snprintf(line, sizeof line,
+                "{\"file\": \"%s\", \"frame\": %lld, \"display_time_ns\": %lld, \"trace_time_s\": %.4f, "
+                "\"reason\": \"%s\", \"width\": %d, \"height\": %d, \"left_width\": %d}",
+                name, static_cast<long long>(s.frames_ended - 1), static_cast<long long>(display),
+                trace_time_s(s, display), reason, width, height, w[0]);
+  log << line << "\n";
+}
+
 XRAPI_ATTR XrResult XRAPI_CALL EndFrame(XrSession session, const XrFrameEndInfo* info) {
   std::lock_guard<std::mutex> lock(g_mutex);
   SESSION_OR_RETURN(session, s, inst);
@@ -823,12 +966,43 @@ XRAPI_ATTR XrResult XRAPI_CALL EndFrame(XrSession session, const XrFrameEndInfo*
   if (info->environmentBlendMode != XR_ENVIRONMENT_BLEND_MODE_OPAQUE) return XR_ERROR_ENVIRONMENT_BLEND_MODE_UNSUPPORTED;
   if (info->layerCount > XR_MIN_COMPOSITION_LAYERS_SUPPORTED) return XR_ERROR_LAYER_LIMIT_EXCEEDED;
   if (info->layerCount > 0 && info->layers == nullptr) return XR_ERROR_VALIDATION_FAILURE;
-  // A headless session has no swapchains, so no layer can reference a valid one.
+  // Layers: projection layers of this session's swapchains (a headless session has none, so no layer
+  // of it can be valid).
+  std::vector<const XrCompositionLayerProjection*> projections;
   for (uint32_t i = 0; i < info->layerCount; ++i) {
-    if (info->layers[i] == nullptr) return XR_ERROR_LAYER_INVALID;
-    return XR_ERROR_LAYER_INVALID;
+    const XrCompositionLayerBaseHeader* layer = info->layers[i];
+    if (layer == nullptr || layer->type != XR_TYPE_COMPOSITION_LAYER_PROJECTION) return XR_ERROR_LAYER_INVALID;
+    const auto* proj = reinterpret_cast<const XrCompositionLayerProjection*>(layer);
+    SpaceObj* space = lookup(g_spaces, proj->space);
+    if (!space || space->session != id_of(session)) return XR_ERROR_HANDLE_INVALID;
+    if (proj->viewCount != 2 || proj->views == nullptr) return XR_ERROR_VALIDATION_FAILURE;
+    for (uint32_t v = 0; v < 2; ++v) {
+      const XrCompositionLayerProjectionView& view = proj->views[v];
+      if (view.type != XR_TYPE_COMPOSITION_LAYER_PROJECTION_VIEW) return XR_ERROR_VALIDATION_FAILURE;
+      if (!pose_valid(view.pose)) return XR_ERROR_POSE_INVALID;
+      SwapchainObj* sc = lookup(g_swapchains, view.subImage.swapchain);
+      if (!sc || sc->session != id_of(session)) return XR_ERROR_HANDLE_INVALID;
+      if (sc->last_released < 0) return XR_ERROR_LAYER_INVALID;  // nothing rendered into it yet
+      if (view.subImage.imageArrayIndex != 0) return XR_ERROR_VALIDATION_FAILURE;
+      const XrRect2Di& r = view.subImage.imageRect;
+      if (r.offset.x < 0 || r.offset.y < 0 || r.extent.width <= 0 || r.extent.height <= 0 ||
+          static_cast<int64_t>(r.offset.x) + r.extent.width > sc->width ||
+          static_cast<int64_t>(r.offset.y) + r.extent.height > sc->height)
+        return XR_ERROR_SWAPCHAIN_RECT_INVALID;
+    }
+    projections.push_back(proj);
   }
   s->frame_begun = false;
+  ++s->frames_ended;
+  if (!projections.empty()) ++s->frames_with_layers;
+  // What the headset showed: the first projection layer, both eyes side by side.
+  const bool select_down = inst->trace.at(trace_time_s(*s, info->displayTime)).select;
+  const bool select_edge = select_down && !s->select_was_down;
+  s->select_was_down = select_down;
+  if (!inst->options.capture_dir.empty() && !projections.empty() && s->gl &&
+      (inst->options.capture == "all" || select_edge)) {
+    capture_frame(*inst, *s, *projections.front(), info->displayTime, select_edge ? "select" : "all");
+  }
   return XR_SUCCESS;
 }
 
@@ -967,29 +1141,126 @@ XRAPI_ATTR XrResult XRAPI_CALL LocateViews(XrSession session, const XrViewLocate
   return XR_SUCCESS;
 }
 
-// ---- swapchains: a headless session has none --------------------------------------------------------------
+// ---- swapchains: GL textures in the application's context (a headless session has none) ----------------
+
+XRAPI_ATTR XrResult XRAPI_CALL GetOpenGLGraphicsRequirementsKHR(XrInstance instance, XrSystemId system,
+                                                                XrGraphicsRequirementsOpenGLKHR* requirements) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  InstanceObj* inst = lookup(g_instances, instance);
+  if (!inst) return XR_ERROR_HANDLE_INVALID;
+  if (system != kSystemId) return XR_ERROR_SYSTEM_INVALID;
+  CHECK_TYPE(requirements, XR_TYPE_GRAPHICS_REQUIREMENTS_OPENGL_KHR);
+  // Texture storage, glGetTexImage and sRGB formats: GL 2.1; any later version works.
+  requirements->minApiVersionSupported = XR_MAKE_VERSION(2, 1, 0);
+  requirements->maxApiVersionSupported = XR_MAKE_VERSION(4, 6, 0);
+  inst->gl_requirements_queried = true;
+  return XR_SUCCESS;
+}
 
 XRAPI_ATTR XrResult XRAPI_CALL EnumerateSwapchainFormats(XrSession session, uint32_t capacity, uint32_t* count, int64_t* formats) {
   std::lock_guard<std::mutex> lock(g_mutex);
   SESSION_OR_RETURN(session, s, inst);
-  return two_call(capacity, count, formats, std::vector<int64_t>{});
+  if (!s->gl) return two_call(capacity, count, formats, std::vector<int64_t>{});
+  return two_call(capacity, count, formats, std::vector<int64_t>{kGlSrgb8Alpha8, kGlRgba8});  // preferred first
 }
-XRAPI_ATTR XrResult XRAPI_CALL CreateSwapchain(XrSession session, const XrSwapchainCreateInfo* info, XrSwapchain*) {
+
+XRAPI_ATTR XrResult XRAPI_CALL CreateSwapchain(XrSession session, const XrSwapchainCreateInfo* info, XrSwapchain* swapchain) {
   std::lock_guard<std::mutex> lock(g_mutex);
   SESSION_OR_RETURN(session, s, inst);
   CHECK_TYPE(info, XR_TYPE_SWAPCHAIN_CREATE_INFO);
-  return XR_ERROR_SWAPCHAIN_FORMAT_UNSUPPORTED;
+  if (swapchain == nullptr) return XR_ERROR_VALIDATION_FAILURE;
+  if (!s->gl) return XR_ERROR_SWAPCHAIN_FORMAT_UNSUPPORTED;  // headless: no formats at all
+  constexpr XrSwapchainCreateFlags kKnownFlags =
+      XR_SWAPCHAIN_CREATE_PROTECTED_CONTENT_BIT | XR_SWAPCHAIN_CREATE_STATIC_IMAGE_BIT;
+  if (info->createFlags & ~kKnownFlags) return XR_ERROR_VALIDATION_FAILURE;
+  if (info->createFlags & XR_SWAPCHAIN_CREATE_PROTECTED_CONTENT_BIT) return XR_ERROR_FEATURE_UNSUPPORTED;
+  if (info->format != kGlSrgb8Alpha8 && info->format != kGlRgba8) return XR_ERROR_SWAPCHAIN_FORMAT_UNSUPPORTED;
+  if (info->sampleCount != 1) return XR_ERROR_FEATURE_UNSUPPORTED;  // no multisampled textures to resolve
+  if (info->width == 0 || info->height == 0 || info->width > kMaxImageSide || info->height > kMaxImageSide)
+    return XR_ERROR_VALIDATION_FAILURE;
+  if (info->faceCount != 1 || info->arraySize != 1 || info->mipCount != 1) return XR_ERROR_FEATURE_UNSUPPORTED;
+  std::string error;
+  const int images = (info->createFlags & XR_SWAPCHAIN_CREATE_STATIC_IMAGE_BIT) ? 1 : static_cast<int>(kSwapchainImages);
+  std::vector<uint32_t> textures = s->gl->create_textures(images, info->format, info->width, info->height, &error);
+  if (textures.empty()) {
+    log_error("xrCreateSwapchain: " + error);
+    return XR_ERROR_RUNTIME_FAILURE;
+  }
+  auto sc = std::make_unique<SwapchainObj>();
+  sc->session = id_of(session);
+  sc->format = info->format;
+  sc->width = info->width;
+  sc->height = info->height;
+  sc->textures = std::move(textures);
+  const uint64_t id = g_next_id++;
+  g_swapchains.emplace(id, std::move(sc));
+  *swapchain = handle_of<XrSwapchain>(id);
+  return XR_SUCCESS;
 }
-XRAPI_ATTR XrResult XRAPI_CALL DestroySwapchain(XrSwapchain) { return XR_ERROR_HANDLE_INVALID; }
-XRAPI_ATTR XrResult XRAPI_CALL EnumerateSwapchainImages(XrSwapchain, uint32_t, uint32_t*, XrSwapchainImageBaseHeader*) {
-  return XR_ERROR_HANDLE_INVALID;
+
+XRAPI_ATTR XrResult XRAPI_CALL DestroySwapchain(XrSwapchain swapchain) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SwapchainObj* sc = lookup(g_swapchains, swapchain);
+  if (!sc) return XR_ERROR_HANDLE_INVALID;
+  g_sessions.at(sc->session)->gl->delete_textures(sc->textures);
+  g_swapchains.erase(id_of(swapchain));
+  return XR_SUCCESS;
 }
-XRAPI_ATTR XrResult XRAPI_CALL AcquireSwapchainImage(XrSwapchain, const XrSwapchainImageAcquireInfo*, uint32_t*) {
-  return XR_ERROR_HANDLE_INVALID;
+
+XRAPI_ATTR XrResult XRAPI_CALL EnumerateSwapchainImages(XrSwapchain swapchain, uint32_t capacity, uint32_t* count,
+                                                        XrSwapchainImageBaseHeader* images) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SwapchainObj* sc = lookup(g_swapchains, swapchain);
+  if (!sc) return XR_ERROR_HANDLE_INVALID;
+  if (count == nullptr) return XR_ERROR_VALIDATION_FAILURE;
+  *count = static_cast<uint32_t>(sc->textures.size());
+  if (capacity == 0) return XR_SUCCESS;
+  if (capacity < sc->textures.size()) return XR_ERROR_SIZE_INSUFFICIENT;
+  if (images == nullptr) return XR_ERROR_VALIDATION_FAILURE;
+  auto* gl_images = reinterpret_cast<XrSwapchainImageOpenGLKHR*>(images);
+  for (size_t i = 0; i < sc->textures.size(); ++i) {
+    if (gl_images[i].type != XR_TYPE_SWAPCHAIN_IMAGE_OPENGL_KHR) return XR_ERROR_VALIDATION_FAILURE;
+    gl_images[i].image = sc->textures[i];
+  }
+  return XR_SUCCESS;
 }
-XRAPI_ATTR XrResult XRAPI_CALL WaitSwapchainImage(XrSwapchain, const XrSwapchainImageWaitInfo*) { return XR_ERROR_HANDLE_INVALID; }
-XRAPI_ATTR XrResult XRAPI_CALL ReleaseSwapchainImage(XrSwapchain, const XrSwapchainImageReleaseInfo*) {
-  return XR_ERROR_HANDLE_INVALID;
+
+XRAPI_ATTR XrResult XRAPI_CALL AcquireSwapchainImage(XrSwapchain swapchain, const XrSwapchainImageAcquireInfo* info,
+                                                     uint32_t* index) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SwapchainObj* sc = lookup(g_swapchains, swapchain);
+  if (!sc) return XR_ERROR_HANDLE_INVALID;
+  if (info != nullptr && info->type != XR_TYPE_SWAPCHAIN_IMAGE_ACQUIRE_INFO) return XR_ERROR_VALIDATION_FAILURE;
+  if (index == nullptr) return XR_ERROR_VALIDATION_FAILURE;
+  // Every image acquired and not yet released (a static swapchain: its one image, once).
+  if (sc->acquired.size() >= sc->textures.size()) return XR_ERROR_CALL_ORDER_INVALID;
+  if (sc->textures.size() == 1 && sc->last_released >= 0) return XR_ERROR_CALL_ORDER_INVALID;
+  *index = sc->next_index;
+  sc->acquired.push_back(sc->next_index);
+  sc->next_index = (sc->next_index + 1) % static_cast<uint32_t>(sc->textures.size());
+  return XR_SUCCESS;
+}
+
+XRAPI_ATTR XrResult XRAPI_CALL WaitSwapchainImage(XrSwapchain swapchain, const XrSwapchainImageWaitInfo* info) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SwapchainObj* sc = lookup(g_swapchains, swapchain);
+  if (!sc) return XR_ERROR_HANDLE_INVALID;
+  CHECK_TYPE(info, XR_TYPE_SWAPCHAIN_IMAGE_WAIT_INFO);
+  if (sc->acquired.empty() || sc->front_waited) return XR_ERROR_CALL_ORDER_INVALID;
+  sc->front_waited = true;  // the compositor never holds an image: ready at once, whatever the timeout
+  return XR_SUCCESS;
+}
+
+XRAPI_ATTR XrResult XRAPI_CALL ReleaseSwapchainImage(XrSwapchain swapchain, const XrSwapchainImageReleaseInfo* info) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  SwapchainObj* sc = lookup(g_swapchains, swapchain);
+  if (!sc) return XR_ERROR_HANDLE_INVALID;
+  if (info != nullptr && info->type != XR_TYPE_SWAPCHAIN_IMAGE_RELEASE_INFO) return XR_ERROR_VALIDATION_FAILURE;
+  if (sc->acquired.empty() || !sc->front_waited) return XR_ERROR_CALL_ORDER_INVALID;
+  sc->last_released = sc->acquired.front();
+  sc->acquired.pop_front();
+  sc->front_waited = false;
+  return XR_SUCCESS;
 }
 
 // ---- paths --------------------------------------------------------------------------------------------------
@@ -1442,6 +1713,7 @@ struct Entry {
   PFN_xrVoidFunction fn;
   bool without_instance;    // may be looked up with XR_NULL_HANDLE
   bool automation = false;  // only with XR_EXT_conformance_automation enabled
+  bool opengl = false;      // only with XR_KHR_opengl_enable enabled
 };
 
 const std::unordered_map<std::string, Entry>& entries() {
@@ -1502,6 +1774,8 @@ const std::unordered_map<std::string, Entry>& entries() {
       SIM_ENTRY("xrGetInputSourceLocalizedName", GetInputSourceLocalizedName, false),
       SIM_ENTRY("xrApplyHapticFeedback", ApplyHapticFeedback, false),
       SIM_ENTRY("xrStopHapticFeedback", StopHapticFeedback, false),
+      {"xrGetOpenGLGraphicsRequirementsKHR",
+       Entry{reinterpret_cast<PFN_xrVoidFunction>(GetOpenGLGraphicsRequirementsKHR), false, false, true}},
       {"xrSetInputDeviceActiveEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceActiveEXT), false, true}},
       {"xrSetInputDeviceStateBoolEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceStateBoolEXT), false, true}},
       {"xrSetInputDeviceStateFloatEXT", Entry{reinterpret_cast<PFN_xrVoidFunction>(SetInputDeviceStateFloatEXT), false, true}},
@@ -1524,14 +1798,16 @@ XRAPI_ATTR XrResult XRAPI_CALL GetInstanceProcAddr(XrInstance instance, const ch
     *function = it->second.fn;
     return XR_SUCCESS;
   }
-  bool automation = false;
+  bool automation = false, opengl = false;
   {
     std::lock_guard<std::mutex> lock(g_mutex);
     InstanceObj* inst = lookup(g_instances, instance);
     if (!inst) return XR_ERROR_HANDLE_INVALID;
     automation = inst->automation;
+    opengl = inst->opengl;
   }
-  if (it == table.end() || (it->second.automation && !automation)) return XR_ERROR_FUNCTION_UNSUPPORTED;
+  if (it == table.end() || (it->second.automation && !automation) || (it->second.opengl && !opengl))
+    return XR_ERROR_FUNCTION_UNSUPPORTED;
   *function = it->second.fn;
   return XR_SUCCESS;
 }

@@ -234,6 +234,7 @@ void Renderer::render(mjData* data, const RenderCamera& camera, Frame* out, cons
   const detail::CurrentContext current(*s.gl);
   mjr_setBuffer(mjFB_OFFSCREEN, &s.con);
   s.update_scene(data, T_world_cam, K);
+  if (what.decorate) what.decorate(&s.scene);
   const mjrRect viewport{0, 0, s.width, s.height};
 
   if (what.rgb || what.depth) {

@@ -326,9 +326,11 @@ std::string tabletop_mjcf(const TabletopSpec& spec) {
 }
 
 MjModelPtr load_tabletop(const TabletopSpec& spec) {
-  const std::string xml = tabletop_mjcf(spec);
-  const std::string vname = spec.assets_dir + "/scenes/tabletop_" + spec.object + ".xml";
-  const std::string prefix = "cannot compile tabletop scene '" + spec.object + "': ";
+  return load_mjcf_text(tabletop_mjcf(spec), spec.assets_dir + "/scenes/tabletop_" + spec.object + ".xml",
+                        "cannot compile tabletop scene '" + spec.object + "': ");
+}
+
+MjModelPtr load_mjcf_text(const std::string& xml, const std::string& vname, const std::string& prefix) {
   struct VfsDeleter {
     void operator()(mjVFS* v) const {
       mj_deleteVFS(v);

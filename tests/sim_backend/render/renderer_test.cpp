@@ -201,7 +201,7 @@ TEST_F(RendererTest, MarkerLandsWhereTheCameraModelProjectsItAndDepthIsOpticalZ)
   options.height = 240;
   Renderer renderer(scene_.model.get(), options);
   Frame f;
-  const RenderRequest what{true, true, false};
+  const RenderRequest what{true, true, false, {}};
   int i = 0;
   for (const Isometry3d& T_world_cam : moving_poses()) {
     const RenderCamera cam = RenderCamera::free_camera(T_world_cam, 40.0 + 5.0 * i);
@@ -254,7 +254,7 @@ TEST_F(RendererTest, OffCentrePinholeCameraMatches) {
   for (const Isometry3d& T_world_cam : moving_poses()) {
     pinhole.T_world_cam = T_world_cam;
     const RenderCamera cam = RenderCamera::from_camera(pinhole);
-    renderer.render(scene_.data.get(), cam, &f, RenderRequest{true, true, false});
+    renderer.render(scene_.data.get(), cam, &f, RenderRequest{true, true, false, {}});
     const projection::Camera model = renderer.camera_model(scene_.data.get(), cam);
     EXPECT_EQ(model.intrinsics.cx, pinhole.intrinsics.cx);
     Vector2d expected, found;
@@ -298,7 +298,7 @@ TEST_F(RendererTest, SegmentationLabelsTheBoxWithItsGeomAndBody) {
   Renderer renderer(scene_.model.get());
   const RenderCamera cam = RenderCamera::free_camera(
       projection::look_at(Vector3d(1.2, 0.5, 0.8), Vector3d(0.1, 0, 0.1)), 50.0);
-  const Frame f = renderer.render(scene_.data.get(), cam, RenderRequest{true, false, true});
+  const Frame f = renderer.render(scene_.data.get(), cam, RenderRequest{true, false, true, {}});
   const int box_geom = mj_name2id(scene_.model.get(), mjOBJ_GEOM, "box");
   const int box_body = mj_name2id(scene_.model.get(), mjOBJ_BODY, "box");
   const int floor_geom = mj_name2id(scene_.model.get(), mjOBJ_GEOM, "floor");
@@ -329,7 +329,7 @@ TEST_F(RendererTest, SegmentationLabelsTheBoxWithItsGeomAndBody) {
   EXPECT_GT(labelled_floor, 1000);
   // Segmentation alone skips the RGB pass.
   Frame only;
-  renderer.render(scene_.data.get(), cam, &only, RenderRequest{false, false, true});
+  renderer.render(scene_.data.get(), cam, &only, RenderRequest{false, false, true, {}});
   EXPECT_TRUE(only.rgb.empty());
   EXPECT_EQ(cv::countNonZero(only.geom_id != f.geom_id), 0);
 }
@@ -337,7 +337,7 @@ TEST_F(RendererTest, SegmentationLabelsTheBoxWithItsGeomAndBody) {
 TEST_F(RendererTest, SegmentationIsNotBlendedByMultisampling) {
   const RenderCamera cam = RenderCamera::free_camera(
       projection::look_at(Vector3d(1.2, 0.5, 0.8), Vector3d(0.1, 0, 0.1)), 50.0);
-  const RenderRequest seg{false, false, true};
+  const RenderRequest seg{false, false, true, {}};
   Frame msaa, plain;
   {
     RendererOptions o;
@@ -415,7 +415,7 @@ TEST_F(RendererTest, Timing) {
         renderer.set_shadows(false);
         const int frames = 5;
         const auto t0 = std::chrono::steady_clock::now();
-        for (int k = 0; k < frames; ++k) renderer.render(scene_.data.get(), cam, &f, RenderRequest{true, true, true});
+        for (int k = 0; k < frames; ++k) renderer.render(scene_.data.get(), cam, &f, RenderRequest{true, true, true, {}});
         const double all =
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / frames;
         std::printf("timing %dx%d: rgb + depth + segmentation, no shadows: %.2f ms/frame\n", w, h, all);
@@ -493,7 +493,7 @@ TEST(RendererOsmesa, ExplicitOsmesaWorksOrSkipsWithReason) {
   EXPECT_FALSE(libegl_is_loaded()) << "the OSMesa path must not load libEGL";
   std::printf("OSMesa: %s\n", renderer->gl_renderer().c_str());
   const RenderCamera cam = RenderCamera::free_camera(moving_poses()[1], 45.0);
-  const Frame f = renderer->render(scene.data.get(), cam, RenderRequest{true, true, true});
+  const Frame f = renderer->render(scene.data.get(), cam, RenderRequest{true, true, true, {}});
   Vector2d expected, found;
   int count = 0;
   ASSERT_TRUE(renderer->camera_model(scene.data.get(), cam).project_world(kSphereCentre, &expected));

@@ -58,6 +58,14 @@ grpc::Status AnchorLink::check_scene() {
   return note(stub_->GetScene(&ctx, req, &scene));
 }
 
+grpc::Status AnchorLink::get_scene(v1::Scene* out) {
+  grpc::ClientContext ctx;
+  prepare(&ctx, options_.edit_deadline);
+  v1::GetSceneRequest req;
+  req.set_scene_id(options_.scene_id);
+  return note(stub_->GetScene(&ctx, req, out));
+}
+
 grpc::Status AnchorLink::raycast(const Eigen::Vector3d& origin_world, const Eigen::Vector3d& direction_world,
                                  std::optional<RayHit>* hit) {
   grpc::ClientContext ctx;

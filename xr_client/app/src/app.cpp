@@ -1,6 +1,8 @@
 #include "spacevla/xr_client/app.hpp"
 
 #include <openxr/openxr.h>
+#define XR_USE_GRAPHICS_API_OPENGL 1  // swapchain image and requirements structs (no GL header needed)
+#include <openxr/openxr_platform.h>
 #include <openxr/openxr_reflection.h>
 
 #include <cstdio>
@@ -9,6 +11,8 @@
 #include <sstream>
 #include <thread>
 
+#include "gl_display.hpp"
+#include "scene_view.hpp"
 #include "spacevla/xr_client/selection.hpp"
 
 namespace spacevla::xr_client {
@@ -57,10 +61,24 @@ constexpr const char* kRuntimeHint =
     "install an OpenXR runtime (Monado, SteamVR) and make it the active one, or point the loader at a runtime "
     "manifest: XR_RUNTIME_JSON=<build>/xr_client/sim_headset/sim_headset.json for the simulated headset";
 
+constexpr const char* kEglEnableExtension = "XR_MNDX_egl_enable";  // its macros need the EGL headers
+
 }  // namespace
 
-// Everything OpenXR the app holds, destroyed child-first.
+// Everything OpenXR the app holds, destroyed child-first. The GL context is declared first so that it
+// outlives the session and the swapchains made in it (members are destroyed in reverse order).
 struct XrClientApp::Xr {
+  std::unique_ptr<XrGlContext> gl;  // OpenGL session only
+  std::unique_ptr<SceneView> view;
+  struct Eye {
+    XrSwapchain swapchain = XR_NULL_HANDLE;
+    std::vector<uint32_t> images;
+    int32_t width = 0, height = 0;
+  };
+  std::array<Eye, 2> eyes;
+  cv::Mat3b upload_scratch;
+  std::array<XrCompositionLayerProjectionView, 2> projection_views{};
+  XrCompositionLayerProjection layer{XR_TYPE_COMPOSITION_LAYER_PROJECTION};
   XrInstance instance = XR_NULL_HANDLE;
   XrSystemId system = XR_NULL_SYSTEM_ID;
   XrSession session = XR_NULL_HANDLE;
@@ -86,6 +104,13 @@ struct XrClientApp::Xr {
   std::set<std::string> own_ids;
 
   ~Xr() {
+    // The view's renderer makes its own EGL context current to free its GL objects: ours (maybe GLX)
+    // must not be current then (one API per thread). The runtime binds ours again for the swapchains.
+    if (gl) gl->release();
+    view.reset();
+    for (Eye& e : eyes) {
+      if (e.swapchain) xrDestroySwapchain(e.swapchain);  // the runtime binds our context if it is not current
+    }
     if (aim_space) xrDestroySpace(aim_space);
     if (stage) xrDestroySpace(stage);
     if (session) xrDestroySession(session);
@@ -149,26 +174,56 @@ RunResult XrClientApp::run() {
                                           (json ? std::string(" from XR_RUNTIME_JSON=") + json : std::string()) +
                                           ": " + kRuntimeHint};
     }
-    bool headless = false, opengl = false;
+    bool headless = false, opengl = false, egl = false;
     for (const auto& e : exts) {
       headless |= std::strcmp(e.extensionName, XR_MND_HEADLESS_EXTENSION_NAME) == 0;
-      opengl |= std::strcmp(e.extensionName, "XR_KHR_opengl_enable") == 0;
+      opengl |= std::strcmp(e.extensionName, XR_KHR_OPENGL_ENABLE_EXTENSION_NAME) == 0;
+      egl |= std::strcmp(e.extensionName, kEglEnableExtension) == 0;
     }
-    if (!headless) {
-      throw XrFailure{kExitNoHeadless,
-                      std::string("the runtime offers no XR_MND_headless") +
-                          (opengl ? " (it offers XR_KHR_opengl_enable, but this build has no graphics session path)"
-                                  : " and no XR_KHR_opengl_enable") +
-                          "; run against a runtime with XR_MND_headless, e.g. the simulated headset"};
+    const std::string& mode = options_.graphics;
+    bool use_gl = false;
+    if (mode == "headless" || (mode == "auto" && headless)) {
+      if (!headless) {
+        throw XrFailure{kExitNoHeadless, std::string("--graphics headless: the runtime offers no XR_MND_headless") +
+                                             (opengl ? " (it offers XR_KHR_opengl_enable: try --graphics opengl)" : "")};
+      }
+    } else if (mode == "opengl" || mode == "auto") {
+      if (!opengl) {
+        throw XrFailure{kExitNoHeadless, "the runtime offers neither XR_MND_headless nor XR_KHR_opengl_enable" +
+                                             std::string(mode == "opengl" ? " (--graphics opengl)" : "") +
+                                             "; run against a runtime with one of them, e.g. the simulated headset"};
+      }
+      use_gl = true;
+    } else {
+      throw XrFailure{kExitXrError, "--graphics: '" + mode + "' is not auto, headless or opengl"};
     }
-    const char* enabled[] = {XR_MND_HEADLESS_EXTENSION_NAME};
+    GlBindingKind binding_kind = GlBindingKind::kEgl;
+    std::vector<const char*> enabled;
+    if (use_gl) {
+      const std::string& b = options_.gl_binding;
+      if (b == "egl" || (b == "auto" && egl)) {
+        if (!egl) {
+          throw XrFailure{kExitNoHeadless, "--gl-binding egl: the runtime offers no XR_MNDX_egl_enable; try --gl-binding "
+                                           "xlib with an X display"};
+        }
+        binding_kind = GlBindingKind::kEgl;
+      } else if (b == "xlib" || b == "auto") {
+        binding_kind = GlBindingKind::kXlib;
+      } else {
+        throw XrFailure{kExitXrError, "--gl-binding: '" + b + "' is not auto, egl or xlib"};
+      }
+      enabled.push_back(XR_KHR_OPENGL_ENABLE_EXTENSION_NAME);
+      if (binding_kind == GlBindingKind::kEgl) enabled.push_back(kEglEnableExtension);
+    } else {
+      enabled.push_back(XR_MND_HEADLESS_EXTENSION_NAME);
+    }
     XrInstanceCreateInfo ici{XR_TYPE_INSTANCE_CREATE_INFO};
     std::snprintf(ici.applicationInfo.applicationName, sizeof ici.applicationInfo.applicationName, "spacevla_xr_client");
     ici.applicationInfo.applicationVersion = 1;
     std::snprintf(ici.applicationInfo.engineName, sizeof ici.applicationInfo.engineName, "spacevla");
     ici.applicationInfo.apiVersion = XR_MAKE_VERSION(1, 0, 0);
-    ici.enabledExtensionCount = 1;
-    ici.enabledExtensionNames = enabled;
+    ici.enabledExtensionCount = static_cast<uint32_t>(enabled.size());
+    ici.enabledExtensionNames = enabled.data();
     r = xrCreateInstance(&ici, &x.instance);
     if (XR_FAILED(r)) {
       x.instance = XR_NULL_HANDLE;
@@ -180,7 +235,9 @@ RunResult XrClientApp::run() {
     check(xrGetInstanceProperties(x.instance, &ip), "xrGetInstanceProperties");
     say(std::string("runtime: ") + ip.runtimeName + " " + std::to_string(XR_VERSION_MAJOR(ip.runtimeVersion)) + "." +
         std::to_string(XR_VERSION_MINOR(ip.runtimeVersion)) + "." + std::to_string(XR_VERSION_PATCH(ip.runtimeVersion)) +
-        " (XR_MND_headless)");
+        (use_gl ? std::string(" (XR_KHR_opengl_enable, ") +
+                      (binding_kind == GlBindingKind::kEgl ? "EGL binding)" : "Xlib binding)")
+                : std::string(" (XR_MND_headless)")));
 
     XrSystemGetInfo sgi{XR_TYPE_SYSTEM_GET_INFO};
     sgi.formFactor = XR_FORM_FACTOR_HEAD_MOUNTED_DISPLAY;
@@ -191,6 +248,33 @@ RunResult XrClientApp::run() {
       std::this_thread::sleep_for(options_.retry_delay);
     }
     check(r, "xrGetSystem");
+
+    // ---- OpenGL session: the requirements first (the spec's order), then our context.
+    if (use_gl) {
+      PFN_xrGetOpenGLGraphicsRequirementsKHR get_requirements = nullptr;
+      check(xrGetInstanceProcAddr(x.instance, "xrGetOpenGLGraphicsRequirementsKHR",
+                                  reinterpret_cast<PFN_xrVoidFunction*>(&get_requirements)),
+            "xrGetInstanceProcAddr(xrGetOpenGLGraphicsRequirementsKHR)");
+      XrGraphicsRequirementsOpenGLKHR req{XR_TYPE_GRAPHICS_REQUIREMENTS_OPENGL_KHR};
+      check(get_requirements(x.instance, x.system, &req), "xrGetOpenGLGraphicsRequirementsKHR");
+      try {
+        x.gl = XrGlContext::create(binding_kind);
+      } catch (const std::exception& e) {
+        throw XrFailure{kExitGraphicsFailed, std::string("the OpenGL session cannot start: ") + e.what()};
+      }
+      const XrVersion have = XR_MAKE_VERSION(x.gl->version_major(), x.gl->version_minor(), 0);
+      if (have < req.minApiVersionSupported) {
+        throw XrFailure{kExitGraphicsFailed,
+                        "the GL context (" + x.gl->renderer() + ") is older than the runtime's minimum GL " +
+                            std::to_string(XR_VERSION_MAJOR(req.minApiVersionSupported)) + "." +
+                            std::to_string(XR_VERSION_MINOR(req.minApiVersionSupported))};
+      }
+      result_.graphics = std::string("opengl (") + (binding_kind == GlBindingKind::kEgl ? "EGL" : "Xlib") + ", " +
+                         x.gl->renderer() + ")";
+    } else {
+      result_.graphics = "headless";
+    }
+    say("graphics: " + result_.graphics);
 
     // ---- actions: right-hand aim pose, select, undo, haptic.
     x.right_hand = x.path("/user/hand/right");
@@ -248,6 +332,7 @@ RunResult XrClientApp::run() {
     // ---- session, retried: a runtime may fail to create one (compositor not up yet, device busy).
     XrSessionCreateInfo sci{XR_TYPE_SESSION_CREATE_INFO};  // no graphics binding: XR_MND_headless
     sci.systemId = x.system;
+    if (x.gl) sci.next = x.gl->binding();
     for (int attempt = 1;; ++attempt) {
       result_.session_attempts = attempt;
       r = xrCreateSession(x.instance, &sci, &x.session);
@@ -285,6 +370,7 @@ RunResult XrClientApp::run() {
     attach.countActionSets = 1;
     attach.actionSets = &x.action_set;
     check(xrAttachSessionActionSets(x.session, &attach), "xrAttachSessionActionSets");
+    if (x.gl) make_swapchains();
 
     // ---- the loop: events, then a frame whenever the session runs.
     while (!x.done) {
@@ -306,6 +392,10 @@ RunResult XrClientApp::run() {
   } catch (const XrFailure& f) {
     result_.exit_code = f.exit_code;
     say(f.message, Level::kError);
+  } catch (const std::exception& e) {
+    // A GL or MuJoCo failure inside the headset view (the OpenXR calls throw XrFailure).
+    result_.exit_code = x.gl ? kExitGraphicsFailed : kExitXrError;
+    say(std::string("the session ended on an error: ") + e.what(), Level::kError);
   }
   result_.anchors = x.selection->made();
   xr_.reset();  // destroys spaces, session, instance before the link goes
@@ -386,13 +476,178 @@ void XrClientApp::frame() {
   XrFrameEndInfo ei{XR_TYPE_FRAME_END_INFO};
   ei.displayTime = fs.predictedDisplayTime;
   ei.environmentBlendMode = XR_ENVIRONMENT_BLEND_MODE_OPAQUE;
-  ei.layerCount = 0;  // headless: nothing to compose
+  ei.layerCount = 0;  // headless (or nothing to show this frame): nothing to compose
+  const XrCompositionLayerBaseHeader* layer = reinterpret_cast<const XrCompositionLayerBaseHeader*>(&x.layer);
+  if (x.gl && fs.shouldRender && render_views(fs.predictedDisplayTime, &report)) {
+    ei.layerCount = 1;
+    ei.layers = &layer;
+  }
   check(xrEndFrame(x.session, &ei), "xrEndFrame");
   ++result_.frames;
+  if (report.rendered) ++result_.frames_rendered;
   report.tracked = x.tracked;
   report.server_available = x.server_up;
   report.hit = x.hit;
   if (on_frame) on_frame(report);
+}
+
+// One GL swapchain per eye at the runtime's recommended size, and the view of the server's scene.
+void XrClientApp::make_swapchains() {
+  Xr& x = *xr_;
+  uint32_t n = 0;
+  check(xrEnumerateViewConfigurationViews(x.instance, x.system, XR_VIEW_CONFIGURATION_TYPE_PRIMARY_STEREO, 0, &n,
+                                          nullptr),
+        "xrEnumerateViewConfigurationViews");
+  if (n != 2) throw XrFailure{kExitXrError, "the stereo view configuration has " + std::to_string(n) + " views, not 2"};
+  std::vector<XrViewConfigurationView> views(n, XrViewConfigurationView{XR_TYPE_VIEW_CONFIGURATION_VIEW});
+  check(xrEnumerateViewConfigurationViews(x.instance, x.system, XR_VIEW_CONFIGURATION_TYPE_PRIMARY_STEREO, n, &n,
+                                          views.data()),
+        "xrEnumerateViewConfigurationViews");
+  uint32_t nf = 0;
+  check(xrEnumerateSwapchainFormats(x.session, 0, &nf, nullptr), "xrEnumerateSwapchainFormats");
+  std::vector<int64_t> formats(nf);
+  check(xrEnumerateSwapchainFormats(x.session, nf, &nf, formats.data()), "xrEnumerateSwapchainFormats");
+  // MuJoCo's pixels are display-ready (sRGB-encoded): SRGB8_ALPHA8 stores them as they are and tells
+  // the compositor so; RGBA8 is the fallback.
+  constexpr int64_t kSrgb8Alpha8 = 0x8C43, kRgba8 = 0x8058;
+  int64_t format = 0;
+  for (int64_t want : {kSrgb8Alpha8, kRgba8}) {
+    if (!format && std::find(formats.begin(), formats.end(), want) != formats.end()) format = want;
+  }
+  if (!format) throw XrFailure{kExitGraphicsFailed, "the runtime offers neither GL_SRGB8_ALPHA8 nor GL_RGBA8 swapchains"};
+  for (int i = 0; i < 2; ++i) {
+    Xr::Eye& e = x.eyes[i];
+    e.width = static_cast<int32_t>(views[i].recommendedImageRectWidth);
+    e.height = static_cast<int32_t>(views[i].recommendedImageRectHeight);
+    XrSwapchainCreateInfo ci{XR_TYPE_SWAPCHAIN_CREATE_INFO};
+    ci.usageFlags = XR_SWAPCHAIN_USAGE_COLOR_ATTACHMENT_BIT | XR_SWAPCHAIN_USAGE_TRANSFER_DST_BIT;
+    ci.format = format;
+    ci.sampleCount = 1;
+    ci.width = static_cast<uint32_t>(e.width);
+    ci.height = static_cast<uint32_t>(e.height);
+    ci.faceCount = 1;
+    ci.arraySize = 1;
+    ci.mipCount = 1;
+    check(xrCreateSwapchain(x.session, &ci, &e.swapchain), "xrCreateSwapchain");
+    uint32_t ni = 0;
+    check(xrEnumerateSwapchainImages(e.swapchain, 0, &ni, nullptr), "xrEnumerateSwapchainImages");
+    std::vector<XrSwapchainImageOpenGLKHR> images(ni, XrSwapchainImageOpenGLKHR{XR_TYPE_SWAPCHAIN_IMAGE_OPENGL_KHR});
+    check(xrEnumerateSwapchainImages(e.swapchain, ni, &ni, reinterpret_cast<XrSwapchainImageBaseHeader*>(images.data())),
+          "xrEnumerateSwapchainImages");
+    for (const auto& im : images) e.images.push_back(im.image);
+  }
+  if (x.eyes[0].width != x.eyes[1].width || x.eyes[0].height != x.eyes[1].height) {
+    throw XrFailure{kExitGraphicsFailed, "the two eyes' recommended sizes differ; this view renders both at one size"};
+  }
+
+  // The scene as the anchor server holds it (retried per frame while the server is away).
+  v1::Scene scene;
+  const grpc::Status s = link_->get_scene(&scene);
+  if (!s.ok()) {
+    say("the headset view waits for the anchor server (" + status_code_name(s.error_code()) + ")", Level::kError);
+    return;
+  }
+  build_view(scene);
+}
+
+void XrClientApp::build_view(const v1::Scene& scene) {
+  Xr& x = *xr_;
+  SceneViewOptions vo;
+  vo.assets_dir = options_.assets_dir.empty() ? std::string(SPACEVLA_ASSETS_DIR) : options_.assets_dir;
+  vo.width = x.eyes[0].width;
+  vo.height = x.eyes[0].height;
+  vo.shadows = options_.eye_shadows;
+  vo.floor_z = (options_.T_world_stage * Eigen::Vector3d::Zero()).z();
+  x.gl->release();  // the view's renderer makes its own (EGL) context current; one API at a time per thread
+  try {
+    x.view = std::make_unique<SceneView>(scene, vo);
+  } catch (const std::exception& e) {
+    x.gl->make_current();
+    throw XrFailure{kExitGraphicsFailed, e.what()};
+  }
+  const std::string renderer = x.view->gl_renderer();  // binds the view's context: before ours again
+  x.gl->make_current();
+  std::string objects;
+  for (const std::string& id : x.view->shown()) objects += (objects.empty() ? "" : ", ") + id;
+  say("headset view: " + std::to_string(x.eyes[0].width) + "x" + std::to_string(x.eyes[0].height) +
+      " per eye, scene '" + scene.scene_id() + "' (" + objects + (x.view->robot_shown() ? ", the UR3" : "") +
+      "), rendered by " + renderer);
+  for (const std::string& id : x.view->skipped()) {
+    say("headset view: object '" + id + "' is an uploaded mesh the server does not send back; not shown",
+        Level::kNotice);
+  }
+}
+
+// Renders both eyes into their swapchains and fills the projection layer; false when there is nothing
+// to show (views not located yet, no view of the scene yet).
+bool XrClientApp::render_views(int64_t display_time, FrameReport* report) {
+  Xr& x = *xr_;
+  if (!x.view) {
+    if (!x.server_up) return false;
+    v1::Scene scene;
+    if (!link_->get_scene(&scene).ok()) return false;
+    build_view(scene);
+  }
+  const auto t_start = std::chrono::steady_clock::now();
+  XrViewLocateInfo li{XR_TYPE_VIEW_LOCATE_INFO};
+  li.viewConfigurationType = XR_VIEW_CONFIGURATION_TYPE_PRIMARY_STEREO;
+  li.displayTime = display_time;
+  li.space = x.stage;
+  XrViewState vs{XR_TYPE_VIEW_STATE};
+  XrView views[2] = {{XR_TYPE_VIEW}, {XR_TYPE_VIEW}};
+  uint32_t n = 0;
+  check(xrLocateViews(x.session, &li, &vs, 2, &n, views), "xrLocateViews");
+  const XrViewStateFlags need = XR_VIEW_STATE_ORIENTATION_VALID_BIT | XR_VIEW_STATE_POSITION_VALID_BIT;
+  if ((vs.viewStateFlags & need) != need || n != 2) return false;
+
+  // What the user sees besides the scene: the ray while tracked, and every anchor of the scene.
+  ViewOverlay overlay;
+  overlay.ray = x.tracked && report->focused;
+  overlay.ray_origin_world = x.origin_world;
+  overlay.ray_direction_world = x.direction_world;
+  if (x.hit) overlay.hit_world = x.hit->p_world;
+  std::map<std::string, v1::Anchor> anchors = link_->watched();
+  for (const v1::Anchor& a : x.selection->made()) anchors.emplace(a.anchor_id(), a);  // before the watch reports it
+  for (const auto& [id, a] : anchors) {
+    overlay.anchors.push_back({a.kind(), Eigen::Vector3d(a.p_world().x(), a.p_world().y(), a.p_world().z()), a.radius_m()});
+  }
+
+  for (int i = 0; i < 2; ++i) {
+    Xr::Eye& e = x.eyes[i];
+    Eigen::Isometry3d T_stage_view = Eigen::Isometry3d::Identity();
+    const XrPosef& p = views[i].pose;
+    T_stage_view.linear() =
+        Eigen::Quaterniond(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z).normalized().toRotationMatrix();
+    T_stage_view.translation() = Eigen::Vector3d(p.position.x, p.position.y, p.position.z);
+    projection::Isometry3d T_world_eye;
+    projection::Intrinsics K;
+    eye_camera(options_.T_world_stage, T_stage_view, views[i].fov.angleLeft, views[i].fov.angleRight,
+               views[i].fov.angleUp, views[i].fov.angleDown, e.width, e.height, &T_world_eye, &K);
+    x.gl->release();
+    const cv::Mat3b& rgb = x.view->render(T_world_eye, K, overlay);
+    x.gl->make_current();
+    uint32_t index = 0;
+    check(xrAcquireSwapchainImage(e.swapchain, nullptr, &index), "xrAcquireSwapchainImage");
+    XrSwapchainImageWaitInfo wi{XR_TYPE_SWAPCHAIN_IMAGE_WAIT_INFO};
+    wi.timeout = XR_INFINITE_DURATION;
+    check(xrWaitSwapchainImage(e.swapchain, &wi), "xrWaitSwapchainImage");
+    upload_rgb_top_down(e.images[index], rgb, &x.upload_scratch);
+    check(xrReleaseSwapchainImage(e.swapchain, nullptr), "xrReleaseSwapchainImage");
+    XrCompositionLayerProjectionView& pv = x.projection_views[i];
+    pv = XrCompositionLayerProjectionView{XR_TYPE_COMPOSITION_LAYER_PROJECTION_VIEW};
+    pv.pose = views[i].pose;
+    pv.fov = views[i].fov;
+    pv.subImage.swapchain = e.swapchain;
+    pv.subImage.imageRect = {{0, 0}, {e.width, e.height}};
+    pv.subImage.imageArrayIndex = 0;
+  }
+  x.layer = XrCompositionLayerProjection{XR_TYPE_COMPOSITION_LAYER_PROJECTION};
+  x.layer.space = x.stage;
+  x.layer.viewCount = 2;
+  x.layer.views = x.projection_views.data();
+  report->rendered = true;
+  report->render_eyes_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_start).count();
+  return true;
 }
 
 void XrClientApp::pulse(double amplitude, int64_t duration_ns) {

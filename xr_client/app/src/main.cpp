@@ -1,5 +1,5 @@
-// spacevla_xr: select grasp and place anchors in VR (any OpenXR runtime with XR_MND_headless, e.g.
-// the simulated headset) by pointing the right controller at the scene served by an anchor server.
+// spacevla_xr: select grasp and place anchors in VR by pointing the right controller at the scene served
+// by an anchor server: headless (XR_MND_headless) or showing the scene in the headset (XR_KHR_opengl_enable).
 #include <CLI/CLI.hpp>
 
 #include <iostream>
@@ -17,7 +17,9 @@ int main(int argc, char** argv) {
       "grasp anchor, again at the table (or an object) for the place anchor; undo removes the last one.\n"
       "The OpenXR loader picks the runtime: the system's active one, or XR_RUNTIME_JSON=<manifest>\n"
       "(the simulated headset: XR_RUNTIME_JSON=build/xr_client/sim_headset/sim_headset.json with\n"
-      "SIM_HEADSET_TRACE=<trace file>)."};
+      "SIM_HEADSET_TRACE=<trace file>).\n"
+      "With an OpenGL session the headset shows the scene (MuJoCo, per eye), the ray, the hit point and the\n"
+      "anchors; the simulated headset saves what it showed with SIM_HEADSET_CAPTURE_DIR=<dir>."};
   app.add_option("--server", o.link.address, "anchor server host:port")->capture_default_str();
   app.add_option("--token", o.link.token, "bearer token for the anchor server (default: $SPACEVLA_TOKEN)")
       ->envname("SPACEVLA_TOKEN");
@@ -35,6 +37,17 @@ int main(int argc, char** argv) {
   app.add_option("--max-frames", o.max_frames, "end the session after this many frames (0: when the runtime ends it)")
       ->capture_default_str();
   app.add_flag("--quiet", o.quiet, "only errors and anchor changes");
+  app.add_option("--graphics", o.graphics,
+                 "auto: headless when the runtime offers XR_MND_headless, else OpenGL; headless; opengl (show the "
+                 "scene in the headset)")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "headless", "opengl"}));
+  app.add_option("--gl-binding", o.gl_binding,
+                 "OpenGL session binding. auto: EGL (XR_MNDX_egl_enable, no window system) when offered, else Xlib; "
+                 "egl; xlib (GLX on $DISPLAY: SteamVR, Xvfb)")
+      ->capture_default_str()->check(CLI::IsMember({"auto", "egl", "xlib"}));
+  app.add_option("--assets", o.assets_dir, "assets folder with meshes/ and robots/ for the headset view")
+      ->capture_default_str();
+  app.add_flag("--eye-shadows", o.eye_shadows, "draw shadows in the headset view (about twice the CPU render time)");
   std::vector<double> touch;
   app.add_option("--calibrate", o.calibration_out,
                  "calibration mode: touch the --touch world points in turn (select at each), solve T_world_stage "
@@ -43,7 +56,9 @@ int main(int argc, char** argv) {
       ->expected(-1);
   app.footer(
       "Exit status: 0 the session ended normally, 1 an OpenXR call failed, 2 no OpenXR runtime could be loaded,\n"
-      "3 the runtime offers no XR_MND_headless, 4 xrCreateSession kept failing, 5 the anchor server refused the scene.");
+      "3 the runtime offers neither XR_MND_headless nor XR_KHR_opengl_enable (or not the --graphics asked for),\n"
+      "4 xrCreateSession kept failing, 5 the anchor server refused the scene, 6 the OpenGL path could not start\n"
+      "(no X display or EGL, GL too old, the headset view could not be built).");
   CLI11_PARSE(app, argc, argv);
   o.retry_delay = std::chrono::milliseconds(retry_ms);
   if (!o.calibration_out.empty()) {

@@ -10,8 +10,24 @@ namespace spacevla::xr_client {
 
 std::string sim_headset_manifest() { return SIM_HEADSET_MANIFEST; }
 
+Eigen::Isometry3d head_looking_at(const Eigen::Isometry3d& T_world_stage, const Eigen::Vector3d& head_world,
+                                  const Eigen::Vector3d& target_world) {
+  const Eigen::Isometry3d T_stage_world = T_world_stage.inverse();
+  const Eigen::Vector3d head = T_stage_world * head_world;
+  const Eigen::Vector3d forward = (T_stage_world * target_world - head).normalized();
+  // An OpenXR view looks down its -z with y up; STAGE's y is up.
+  const Eigen::Vector3d z = -forward;
+  const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear().col(0) = x;
+  T.linear().col(1) = z.cross(x);
+  T.linear().col(2) = z;
+  T.translation() = head;
+  return T;
+}
+
 void write_selection_trace(const std::string& path, const Eigen::Isometry3d& T_world_stage,
-                           const std::vector<ScriptedRay>& rays) {
+                           const std::vector<ScriptedRay>& rays, const ScriptedHeadset& headset) {
   std::ofstream out(path, std::ios::trunc);
   if (!out) throw std::runtime_error(path + ": cannot write the headset trace");
   out << "# sim_headset trace (xr_client/sim_headset/trace.hpp), written by the scripted XR user:\n"
@@ -20,7 +36,11 @@ void write_selection_trace(const std::string& path, const Eigen::Isometry3d& T_w
   double t_s = 0.0;
   for (const ScriptedRay& ray : rays) {
     sim_headset::TraceSample s;
-    s.T_stage_head.translation() = Eigen::Vector3d(0.0, 1.6, 0.4);
+    if (headset.look_at_world) {
+      s.T_stage_head = head_looking_at(T_world_stage, headset.head_world, *headset.look_at_world);
+    } else {
+      s.T_stage_head.translation() = T_stage_world * headset.head_world;
+    }
     const Eigen::Vector3d dir_stage = (T_stage_world.linear() * ray.direction_world).normalized();
     s.T_stage_aim.linear() = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d(0, 0, -1), dir_stage).toRotationMatrix();
     s.T_stage_aim.translation() = T_stage_world * ray.origin_world;
@@ -34,14 +54,26 @@ void write_selection_trace(const std::string& path, const Eigen::Isometry3d& T_w
 }
 
 RunResult run_scripted_selection(const AppOptions& options, const std::vector<ScriptedRay>& rays,
-                                 const std::string& trace_path, std::ostream& out, std::ostream& err) {
-  write_selection_trace(trace_path, options.T_world_stage, rays);
+                                 const std::string& trace_path, std::ostream& out, std::ostream& err,
+                                 const ScriptedHeadset& headset) {
+  write_selection_trace(trace_path, options.T_world_stage, rays, headset);
   ::setenv("XR_RUNTIME_JSON", SIM_HEADSET_MANIFEST, 1);
   ::setenv("SIM_HEADSET_TRACE", trace_path.c_str(), 1);
   for (const char* k : {"SIM_HEADSET_REALTIME", "SIM_HEADSET_FAIL_CREATE_SESSION", "SIM_HEADSET_UNFOCUSED",
-                        "SIM_HEADSET_PROFILE", "SIM_HEADSET_NO_HEADLESS"})
+                        "SIM_HEADSET_PROFILE", "SIM_HEADSET_NO_HEADLESS", "SIM_HEADSET_CAPTURE",
+                        "SIM_HEADSET_CAPTURE_DIR", "SIM_HEADSET_EYE_SIZE"})
     ::unsetenv(k);
-  XrClientApp app(options, out, err);
+  AppOptions o = options;
+  if (!headset.capture_dir.empty()) {
+    ::setenv("SIM_HEADSET_CAPTURE_DIR", headset.capture_dir.c_str(), 1);
+    const std::string size = std::to_string(headset.eye_px) + "x" + std::to_string(headset.eye_px);
+    ::setenv("SIM_HEADSET_EYE_SIZE", size.c_str(), 1);
+    o.graphics = "opengl";
+    o.gl_binding = "egl";
+  } else {
+    o.graphics = "headless";
+  }
+  XrClientApp app(o, out, err);
   return app.run();
 }
 

@@ -30,6 +30,7 @@
 // calling thread.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -97,6 +98,11 @@ struct RenderRequest {
   bool rgb = true;
   bool depth = false;         // Frame::depth_m (read from the RGB pass; forces that pass)
   bool segmentation = false;  // Frame::geom_id / body_id (a second, flat-shaded pass)
+  // Called after the model's geoms are in the scene and before drawing: appends marker geoms
+  // (mjv_initGeom / mjv_makeConnector into scene->geoms[scene->ngeom++], within scene->maxgeom) that
+  // are drawn like the model's (the XR view's ray, hit point and anchors). They carry no model id:
+  // segmentation reads them as background (-1).
+  std::function<void(mjvScene*)> decorate;
 };
 
 // Outputs; each Mat is (re)allocated only when its size changes, so a reused Frame does not allocate.

@@ -152,6 +152,11 @@ std::string tabletop_mjcf(const TabletopSpec& spec);
 // MjcfLoadError "cannot compile tabletop scene '<object>': <MuJoCo's error>" when MuJoCo fails.
 MjModelPtr load_tabletop(const TabletopSpec& spec);
 
+// Compiles MJCF text through a MuJoCo VFS under the virtual file name `virtual_path`, from whose
+// folder MuJoCo 2.2.2 resolves relative includes and mesh files on disk (so that folder must exist).
+// Throws MjcfLoadError "<error_prefix><MuJoCo's error>".
+MjModelPtr load_mjcf_text(const std::string& xml, const std::string& virtual_path, const std::string& error_prefix);
+
 // An object yaw that makes the affordance reachable from the robot with the object at world (x, y):
 // the affordance's horizontal direction in the object frame (its approach vector's x-y part, or, for
 // a mostly top-down affordance, |approach_xy| < 0.7, the direction from the object axis to its

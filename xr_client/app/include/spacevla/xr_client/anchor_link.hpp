@@ -55,6 +55,8 @@ class AnchorLink {
 
   // The scene exists (OK), the server is unreachable (UNAVAILABLE / DEADLINE_EXCEEDED), or another error.
   grpc::Status check_scene();
+  // The scene itself (objects and their current poses).
+  grpc::Status get_scene(v1::Scene* out);
   // Casts a world ray; *hit is empty on a miss. Non-OK status when the call failed.
   grpc::Status raycast(const Eigen::Vector3d& origin_world, const Eigen::Vector3d& direction_world,
                        std::optional<RayHit>* hit);

@@ -5,6 +5,11 @@
 // The headset pulses when the ray starts hitting an object and when an anchor is placed; anchors
 // other clients make show up live (WatchAnchors).
 //
+// Graphics: with XR_MND_headless the session has no graphics binding and submits no layers. Otherwise
+// (or with graphics = "opengl") it is an XR_KHR_opengl_enable session that shows the user the scene in
+// the headset: the anchor server's scene rebuilt in MuJoCo and rendered per eye (scene_view.hpp), with
+// the ray, the hit point and the anchors, submitted as a projection layer from one GL swapchain per eye.
+//
 // Session state changes, lost tracking, a runtime that refuses to create the session (retried) and an
 // anchor server that goes away (reconnected, selects refused meanwhile) are reported, never fatal.
 #pragma once
@@ -43,6 +48,13 @@ struct AppOptions {
   // is solved (Umeyama), written to calibration_out (the --calibration file format) and the session ends.
   std::vector<Eigen::Vector3d> calibration_points_world;
   std::string calibration_out;
+  // auto: headless when the runtime offers XR_MND_headless, else an OpenGL session; headless; opengl.
+  std::string graphics = "auto";
+  // The OpenGL session's binding. auto: EGL (XR_MNDX_egl_enable) when the runtime offers it, else Xlib
+  // (GLX on $DISPLAY); egl; xlib.
+  std::string gl_binding = "auto";
+  std::string assets_dir;   // the view's meshes and robot; empty: the build's assets/ folder
+  bool eye_shadows = false; // MuJoCo's shadow pass in the headset view (doubles the CPU render time)
 };
 
 // Exit codes of run().
@@ -50,9 +62,11 @@ enum ExitCode : int {
   kExitOk = 0,
   kExitXrError = 1,          // an OpenXR call failed unexpectedly
   kExitNoRuntime = 2,        // no runtime could be loaded (see the XR_RUNTIME_JSON hint)
-  kExitNoHeadless = 3,       // the runtime offers no XR_MND_headless and no graphics path is built
+  kExitNoHeadless = 3,       // the runtime offers neither XR_MND_headless nor XR_KHR_opengl_enable (or not
+                             // the one --graphics asks for)
   kExitSessionFailed = 4,    // xrCreateSession kept failing
   kExitSceneRefused = 5,     // the anchor server refused the scene (not found, bad token, ...)
+  kExitGraphicsFailed = 6,   // the OpenGL path could not start (no X display / EGL, GL too old, view failed)
 };
 
 struct FrameReport {
@@ -66,6 +80,8 @@ struct FrameReport {
   double locate_raycast_us = 0.0;  // xrLocateSpace + world mapping + Raycast round trip
   double locate_us = 0.0;          // the xrLocateSpace + world mapping part alone
   bool raycast_done = false;
+  bool rendered = false;           // a projection layer was submitted (OpenGL session, shouldRender)
+  double render_eyes_ms = 0.0;     // both eyes: MuJoCo render + swapchain upload
 };
 
 struct RunResult {
@@ -76,6 +92,8 @@ struct RunResult {
   int session_attempts = 0;
   std::vector<std::string> messages;  // every line said, without the "xr_client: " prefix
   std::optional<PointCalibration> calibration;  // calibration mode: the solved transform
+  std::string graphics;      // "headless" or "opengl (EGL ...)" / "opengl (Xlib ...)"
+  int64_t frames_rendered = 0;
 };
 
 class XrClientApp {
@@ -103,6 +121,10 @@ class XrClientApp {
   void report_watch_changes();
   void calibrate_select(const Eigen::Vector3d& p_stage);
   bool poll_events();
+  void start_graphics(uint64_t min_gl_version, uint64_t max_gl_version);
+  void make_swapchains();
+  void build_view(const v1::Scene& scene);
+  bool render_views(int64_t display_time, FrameReport* report);
 
   AppOptions options_;
   std::ostream& out_;
