@@ -77,6 +77,25 @@ TEST(Demo, ExpertEpisodeWithReprojectedMasksVideoAndContactSheet) {
   EXPECT_EQ(s["anchors"]["place"]["parent_object_id"], "table");
   // The authoring went through the XR client on the simulated headset: its trace is beside the outputs.
   EXPECT_TRUE(fs::exists(fs::path(o.out_dir) / "headset_trace.txt"));
+  // ... in an OpenGL session: what the headset showed at the two selects (left eye | right eye, 480 px
+  // each), the grasp anchor's green in the first, the place anchor's blue added in the second.
+  ASSERT_EQ(s["files"]["headset_views"].size(), 2u) << s["files"].dump();
+  int green_px[2] = {0, 0}, blue_px[2] = {0, 0};
+  for (int i = 0; i < 2; ++i) {
+    const cv::Mat view = cv::imread((fs::path(o.out_dir) / s["files"]["headset_views"][i].get<std::string>()).string());
+    ASSERT_EQ(view.cols, 960);
+    ASSERT_EQ(view.rows, 480);
+    for (auto it = view.begin<cv::Vec3b>(); it != view.end<cv::Vec3b>(); ++it) {
+      const cv::Vec3b& bgr = *it;
+      green_px[i] += bgr[1] > 150 && bgr[1] > bgr[0] + 80 && bgr[1] > bgr[2] + 80;
+      blue_px[i] += bgr[0] > 150 && bgr[0] > bgr[1] + 80 && bgr[0] > bgr[2] + 80;
+    }
+  }
+  EXPECT_EQ(s["files"]["headset_views"][0], "headset_grasp_select.png");
+  EXPECT_GT(green_px[0], 20);
+  EXPECT_EQ(blue_px[0], 0);
+  EXPECT_GT(green_px[1], 20);
+  EXPECT_GT(blue_px[1], 20);
 
   // One marked frame per observation (reset + every step), as PNGs of the requested size.
   const int frames = steps + 1;

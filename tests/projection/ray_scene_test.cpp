@@ -327,10 +327,10 @@ TEST(RayScene, Packet16AgreesWithSingleRays) {
     }
     scene.cast_packet16(valid, &packet);
     for (int l = 0; l < 16; ++l) {
-      if (!valid[l]) {
-        EXPECT_EQ(packet.hit.geomID[l], RTC_INVALID_GEOMETRY_ID);  // untouched
-        continue;
-      }
+      // Inactive lanes: Embree documents their hit data as unchanged, but Debian's Embree 3.13 on a CPU
+      // without AVX-512 (16-wide packets emulated, e.g. an AVX2 AMD EPYC) writes geomID 0 into them.
+      // Callers (anchor_mask.cpp) test the valid mask before the hit, so nothing is asserted there.
+      if (!valid[l]) continue;
       const RayHit single = scene.cast(origin.cast<float>().cast<double>(), dirs[l]);
       const bool hit = packet.hit.geomID[l] != RTC_INVALID_GEOMETRY_ID;
       ASSERT_EQ(hit, single.hit) << "trial " << trial << " lane " << l;

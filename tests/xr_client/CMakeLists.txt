@@ -8,7 +8,8 @@ set(xr_test_defs
 
 add_executable(xr_client_tests trace_test.cpp calibration_test.cpp selection_test.cpp runtime_test.cpp app_test.cpp
   graphics_test.cpp)
-target_include_directories(xr_client_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/..")
+target_include_directories(xr_client_tests PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/.."
+  "${CMAKE_SOURCE_DIR}/xr_client/app/src")  # gl_display.hpp: the app's GL context, for the swapchain tests
 target_link_libraries(xr_client_tests PRIVATE
   spacevla_xr_client spacevla_sim_headset_trace spacevla_anchor_core opencv_imgcodecs opencv_imgproc GTest::gtest_main)
 target_compile_definitions(xr_client_tests PRIVATE ${xr_test_defs})

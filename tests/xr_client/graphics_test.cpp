@@ -10,6 +10,7 @@
 // anchors: green where the grasp anchor is (from the first select on), blue where the place anchor is
 // (only after the second select), the table's brown where the table is.
 #include <gtest/gtest.h>
+#include <openxr/openxr.h>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -18,6 +19,7 @@
 #include <sstream>
 
 #include "anchor_server/test_support.hpp"
+#include "gl_display.hpp"
 #include "spacevla/xr_client/app.hpp"
 #include "xr_test_support.hpp"
 
@@ -199,6 +201,174 @@ TEST_F(GraphicsTest, XlibWithoutAnXDisplaySaysHowToGetOne) {
   EXPECT_EQ(WEXITSTATUS(status), kExitGraphicsFailed) << err;
   EXPECT_NE(err.find("set DISPLAY"), std::string::npos) << err;
   EXPECT_FALSE(fs::exists(capture_dir() + "/captures.jsonl"));
+}
+
+}  // namespace
+
+// ---- the simulated headset's GL swapchains, called directly through the loader (no layer: some of
+// these calls are invalid on purpose) ----------------------------------------------------------------
+
+namespace {
+
+class SwapchainTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    set_xr_env(dir_.file("validation.txt"), {{"SIM_HEADSET_CAPTURE_DIR", dir_.file("shots")},
+                                            {"SIM_HEADSET_CAPTURE", "all"},
+                                            {"SIM_HEADSET_EYE_SIZE", "64x32"}});
+    ::unsetenv("XR_ENABLE_API_LAYERS");
+    const char* ext[] = {"XR_KHR_opengl_enable", "XR_MNDX_egl_enable"};
+    XrInstanceCreateInfo ci{XR_TYPE_INSTANCE_CREATE_INFO};
+    std::snprintf(ci.applicationInfo.applicationName, sizeof ci.applicationInfo.applicationName, "swapchain_test");
+    ci.applicationInfo.apiVersion = XR_MAKE_VERSION(1, 0, 0);
+    ci.enabledExtensionCount = 2;
+    ci.enabledExtensionNames = ext;
+    ASSERT_EQ(xrCreateInstance(&ci, &instance_), XR_SUCCESS);
+    XrSystemGetInfo gi{XR_TYPE_SYSTEM_GET_INFO};
+    gi.formFactor = XR_FORM_FACTOR_HEAD_MOUNTED_DISPLAY;
+    ASSERT_EQ(xrGetSystem(instance_, &gi, &system_), XR_SUCCESS);
+    gl_ = XrGlContext::create(GlBindingKind::kEgl);
+  }
+  void TearDown() override {
+    if (swapchain_) xrDestroySwapchain(swapchain_);
+    if (session_) xrDestroySession(session_);
+    if (instance_) xrDestroyInstance(instance_);
+  }
+  XrResult create_session() {
+    XrSessionCreateInfo sci{XR_TYPE_SESSION_CREATE_INFO};
+    sci.next = gl_->binding();
+    sci.systemId = system_;
+    return xrCreateSession(instance_, &sci, &session_);
+  }
+  void query_requirements() {
+    PFN_xrVoidFunction fn = nullptr;
+    ASSERT_EQ(xrGetInstanceProcAddr(instance_, "xrGetOpenGLGraphicsRequirementsKHR", &fn), XR_SUCCESS);
+    struct Requirements {  // XrGraphicsRequirementsOpenGLKHR
+      XrStructureType type;
+      void* next;
+      XrVersion min, max;
+    } req{XR_TYPE_GRAPHICS_REQUIREMENTS_OPENGL_KHR, nullptr, 0, 0};
+    using Get = XrResult(XRAPI_PTR*)(XrInstance, XrSystemId, Requirements*);
+    ASSERT_EQ(reinterpret_cast<Get>(fn)(instance_, system_, &req), XR_SUCCESS);
+    EXPECT_LE(req.min, XR_MAKE_VERSION(gl_->version_major(), gl_->version_minor(), 0));
+  }
+
+  at::TempDir dir_;
+  XrInstance instance_ = XR_NULL_HANDLE;
+  XrSystemId system_ = XR_NULL_SYSTEM_ID;
+  XrSession session_ = XR_NULL_HANDLE;
+  XrSwapchain swapchain_ = XR_NULL_HANDLE;
+  std::unique_ptr<XrGlContext> gl_;
+};
+
+TEST_F(SwapchainTest, CycleLayersAndWhatTheHeadsetSaved) {
+  // The spec's order: the graphics requirements before the session.
+  EXPECT_EQ(create_session(), XR_ERROR_GRAPHICS_REQUIREMENTS_CALL_MISSING);
+  query_requirements();
+  ASSERT_EQ(create_session(), XR_SUCCESS);
+
+  uint32_t n = 0;
+  ASSERT_EQ(xrEnumerateSwapchainFormats(session_, 0, &n, nullptr), XR_SUCCESS);
+  std::vector<int64_t> formats(n);
+  ASSERT_EQ(xrEnumerateSwapchainFormats(session_, n, &n, formats.data()), XR_SUCCESS);
+  ASSERT_EQ(formats, (std::vector<int64_t>{0x8C43, 0x8058}));  // GL_SRGB8_ALPHA8, GL_RGBA8
+  XrSwapchainCreateInfo ci{XR_TYPE_SWAPCHAIN_CREATE_INFO};
+  ci.usageFlags = XR_SWAPCHAIN_USAGE_COLOR_ATTACHMENT_BIT;
+  ci.format = 0x1234;
+  ci.sampleCount = 1;
+  ci.width = 64;
+  ci.height = 32;
+  ci.faceCount = ci.arraySize = ci.mipCount = 1;
+  EXPECT_EQ(xrCreateSwapchain(session_, &ci, &swapchain_), XR_ERROR_SWAPCHAIN_FORMAT_UNSUPPORTED);
+  ci.format = 0x8058;
+  ASSERT_EQ(xrCreateSwapchain(session_, &ci, &swapchain_), XR_SUCCESS);
+  ASSERT_EQ(xrEnumerateSwapchainImages(swapchain_, 0, &n, nullptr), XR_SUCCESS);
+  ASSERT_EQ(n, 3u);
+  struct Image {  // XrSwapchainImageOpenGLKHR
+    XrStructureType type;
+    void* next;
+    uint32_t image;
+  };
+  std::vector<Image> images(n, Image{XR_TYPE_SWAPCHAIN_IMAGE_OPENGL_KHR, nullptr, 0});
+  ASSERT_EQ(xrEnumerateSwapchainImages(swapchain_, n, &n, reinterpret_cast<XrSwapchainImageBaseHeader*>(images.data())),
+            XR_SUCCESS);
+  for (const Image& im : images) EXPECT_NE(im.image, 0u);
+
+  // Out of order: wait or release before an acquire.
+  XrSwapchainImageWaitInfo wi{XR_TYPE_SWAPCHAIN_IMAGE_WAIT_INFO};
+  wi.timeout = XR_INFINITE_DURATION;
+  EXPECT_EQ(xrWaitSwapchainImage(swapchain_, &wi), XR_ERROR_CALL_ORDER_INVALID);
+  EXPECT_EQ(xrReleaseSwapchainImage(swapchain_, nullptr), XR_ERROR_CALL_ORDER_INVALID);
+
+  XrEventDataBuffer ev{XR_TYPE_EVENT_DATA_BUFFER};
+  while (xrPollEvent(instance_, &ev) == XR_SUCCESS) ev = {XR_TYPE_EVENT_DATA_BUFFER};
+  XrSessionBeginInfo bi{XR_TYPE_SESSION_BEGIN_INFO};
+  bi.primaryViewConfigurationType = XR_VIEW_CONFIGURATION_TYPE_PRIMARY_STEREO;
+  ASSERT_EQ(xrBeginSession(session_, &bi), XR_SUCCESS);
+  XrReferenceSpaceCreateInfo rsci{XR_TYPE_REFERENCE_SPACE_CREATE_INFO};
+  rsci.referenceSpaceType = XR_REFERENCE_SPACE_TYPE_STAGE;
+  rsci.poseInReferenceSpace.orientation.w = 1.0f;
+  XrSpace stage = XR_NULL_HANDLE;
+  ASSERT_EQ(xrCreateReferenceSpace(session_, &rsci, &stage), XR_SUCCESS);
+  XrFrameState fs{XR_TYPE_FRAME_STATE};
+  ASSERT_EQ(xrWaitFrame(session_, nullptr, &fs), XR_SUCCESS);
+  ASSERT_EQ(xrBeginFrame(session_, nullptr), XR_SUCCESS);
+
+  // Both eyes in one image side by side: left half green on top / red below, right half blue.
+  XrCompositionLayerProjectionView views[2] = {{XR_TYPE_COMPOSITION_LAYER_PROJECTION_VIEW},
+                                               {XR_TYPE_COMPOSITION_LAYER_PROJECTION_VIEW}};
+  for (int i = 0; i < 2; ++i) {
+    views[i].pose.orientation.w = 1.0f;
+    views[i].fov = {-0.5f, 0.5f, 0.5f, -0.5f};
+    views[i].subImage.swapchain = swapchain_;
+    views[i].subImage.imageRect = {{32 * i, 0}, {32, 32}};
+  }
+  XrCompositionLayerProjection layer{XR_TYPE_COMPOSITION_LAYER_PROJECTION};
+  layer.space = stage;
+  layer.viewCount = 2;
+  layer.views = views;
+  const XrCompositionLayerBaseHeader* layers[] = {reinterpret_cast<XrCompositionLayerBaseHeader*>(&layer)};
+  XrFrameEndInfo ei{XR_TYPE_FRAME_END_INFO};
+  ei.displayTime = fs.predictedDisplayTime;
+  ei.environmentBlendMode = XR_ENVIRONMENT_BLEND_MODE_OPAQUE;
+  ei.layerCount = 1;
+  ei.layers = layers;
+  EXPECT_EQ(xrEndFrame(session_, &ei), XR_ERROR_LAYER_INVALID);  // nothing released into the swapchain yet
+
+  uint32_t index = 99;
+  ASSERT_EQ(xrAcquireSwapchainImage(swapchain_, nullptr, &index), XR_SUCCESS);
+  EXPECT_EQ(index, 0u);
+  ASSERT_EQ(xrWaitSwapchainImage(swapchain_, &wi), XR_SUCCESS);
+  cv::Mat3b rgb(32, 64, cv::Vec3b(0, 0, 255));
+  rgb(cv::Rect(0, 0, 32, 32)).setTo(cv::Vec3b(255, 0, 0));
+  rgb(cv::Rect(0, 0, 32, 8)).setTo(cv::Vec3b(0, 255, 0));
+  cv::Mat3b scratch;
+  upload_rgb_top_down(images[index].image, rgb, &scratch);
+  ASSERT_EQ(xrReleaseSwapchainImage(swapchain_, nullptr), XR_SUCCESS);
+
+  views[1].subImage.imageRect = {{40, 0}, {32, 32}};  // past the image's right edge
+  EXPECT_EQ(xrEndFrame(session_, &ei), XR_ERROR_SWAPCHAIN_RECT_INVALID);
+  views[1].subImage.imageRect = {{32, 0}, {32, 32}};
+  ASSERT_EQ(xrEndFrame(session_, &ei), XR_SUCCESS);
+  xrDestroySpace(stage);
+
+  // What the headset showed, in image order (top row first), left eye | right eye.
+  const std::vector<Capture> shots = captures(dir_.file("shots"));
+  ASSERT_EQ(shots.size(), 1u);
+  const cv::Mat bgr = cv::imread(shots[0].file, cv::IMREAD_COLOR);
+  ASSERT_EQ(bgr.cols, 64);
+  ASSERT_EQ(bgr.rows, 32);
+  EXPECT_EQ(bgr.at<cv::Vec3b>(2, 5), cv::Vec3b(0, 255, 0));   // top of the left eye: green
+  EXPECT_EQ(bgr.at<cv::Vec3b>(28, 5), cv::Vec3b(0, 0, 255));  // bottom: red (BGR)
+  EXPECT_EQ(bgr.at<cv::Vec3b>(2, 50), cv::Vec3b(255, 0, 0));  // right eye: blue
+}
+
+TEST_F(SwapchainTest, ASessionWithoutABindingNeedsHeadlessEnabled) {
+  // A session without a binding needs XR_MND_headless, which this instance did not enable.
+  XrSessionCreateInfo sci{XR_TYPE_SESSION_CREATE_INFO};
+  sci.systemId = system_;
+  EXPECT_EQ(xrCreateSession(instance_, &sci, &session_), XR_ERROR_GRAPHICS_DEVICE_INVALID);
+  session_ = XR_NULL_HANDLE;
 }
 
 }  // namespace
