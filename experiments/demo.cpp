@@ -21,6 +21,7 @@
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
 #include "spacevla/sim_backend/expert.hpp"
+#include "spacevla/sim_backend/renderer.hpp"
 #include "spacevla/sim_backend/simulator.hpp"
 #include "spacevla/sim_backend/tabletop.hpp"
 #include "spacevla/wire/convert.hpp"
@@ -145,17 +146,29 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
   const pj::Vector3d look_at = 0.5 * (p_grasp + p_place);
   headset.head_world = pj::Vector3d(look_at.x(), look_at.y() - 0.55, 0.75);
   headset.look_at_world = look_at;
-  headset.capture_dir = (out / "headset").string();
   headset.eye_px = 480;
-  fs::remove_all(headset.capture_dir);
+  fs::remove_all(out / "headset");
+  // The headset view renders with MuJoCo in an EGL context: only where this process renders with EGL
+  // already. A process on OSMesa must never map libEGL (docs/DESIGN.md §8): it authors headless.
+  if (sb::libegl_is_loaded()) {
+    headset.capture_dir = (out / "headset").string();
+  } else {
+    std::cout << "  (the simulator renders with OSMesa here: the XR authoring runs headless, no headset views)\n";
+  }
   std::ostringstream xr_out;
   const xr_client::RunResult run =
       xr_client::run_scripted_selection(xr, rays, (out / "headset_trace.txt").string(), xr_out, std::cerr, headset);
   delete_scene(client, scene_id);
+  if (run.exit_code != 0 || run.anchors.size() != 2) {
+    throw std::runtime_error("XR authoring on the simulated headset made " + std::to_string(run.anchors.size()) +
+                             " anchors (exit " + std::to_string(run.exit_code) + "), expected 2");
+  }
   // The two select frames, under names a person finds (captures.jsonl stays beside them).
   std::vector<fs::path> shots;
-  for (const auto& e : fs::directory_iterator(headset.capture_dir)) {
-    if (e.path().extension() == ".png") shots.push_back(e.path());
+  if (!headset.capture_dir.empty()) {
+    for (const auto& e : fs::directory_iterator(headset.capture_dir)) {
+      if (e.path().extension() == ".png") shots.push_back(e.path());
+    }
   }
   std::sort(shots.begin(), shots.end());
   const char* names[] = {"headset_grasp_select.png", "headset_place_select.png"};
@@ -163,10 +176,6 @@ std::pair<RayAuthored, RayAuthored> author_by_ray(AnchorClient& client, const st
   for (size_t i = 0; i < shots.size() && i < 2; ++i) {
     fs::rename(shots[i], out / names[i]);
     headset_views->push_back(names[i]);
-  }
-  if (run.exit_code != 0 || run.anchors.size() != 2) {
-    throw std::runtime_error("XR authoring on the simulated headset made " + std::to_string(run.anchors.size()) +
-                             " anchors (exit " + std::to_string(run.exit_code) + "), expected 2");
   }
   RayAuthored grasp, place;
   grasp.anchor = run.anchors[0];
@@ -322,9 +331,11 @@ int run_demo(const DemoOptions& options) {
               << options.mode << "; expert step " << options.expert_step_m << " m\n";
     authored = author_by_ray(client, address, options.token, "demo_authoring", episode, s.observation().T_world_object, out,
                              &headset_views);
-    std::cout << "  headset view at the two selects (left eye | right eye):";
-    for (const std::string& v : headset_views) std::cout << " " << (out / v).string();
-    std::cout << "\n";
+    if (!headset_views.empty()) {
+      std::cout << "  headset view at the two selects (left eye | right eye):";
+      for (const std::string& v : headset_views) std::cout << " " << (out / v).string();
+      std::cout << "\n";
+    }
     for (const auto* a : {&authored.first, &authored.second}) {
       const v1::Anchor& explicit_anchor =
           a->anchor.kind() == v1::GRASP ? marker.grasp_anchor() : marker.place_anchor();

@@ -540,6 +540,8 @@ void XrClientApp::make_swapchains() {
     throw XrFailure{kExitGraphicsFailed, "the two eyes' recommended sizes differ; this view renders both at one size"};
   }
 
+  // Calibration mode needs no anchor server: the headset shows nothing but the runtime's own view then.
+  if (!options_.calibration_points_world.empty()) return;
   // The scene as the anchor server holds it (retried per frame while the server is away).
   v1::Scene scene;
   const grpc::Status s = link_->get_scene(&scene);
@@ -583,7 +585,7 @@ void XrClientApp::build_view(const v1::Scene& scene) {
 bool XrClientApp::render_views(int64_t display_time, FrameReport* report) {
   Xr& x = *xr_;
   if (!x.view) {
-    if (!x.server_up) return false;
+    if (!x.server_up || !options_.calibration_points_world.empty()) return false;
     v1::Scene scene;
     if (!link_->get_scene(&scene).ok()) return false;
     build_view(scene);

@@ -14,6 +14,8 @@
 
 #include <opencv2/core.hpp>
 
+#include <dlfcn.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
@@ -31,9 +33,50 @@ void XrGlContext::read_version() {
 
 namespace {
 
+// libEGL, opened only when an EGL session is asked for: a process that has mapped libEGL cannot use
+// an OSMesa renderer any more (MuJoCo's GL loader then takes eglGetProcAddress; docs/DESIGN.md §8), so
+// linking it would take the renderer's OSMesa fallback away from every program that links the client.
+struct Egl {
+  decltype(&::eglGetProcAddress) GetProcAddress = nullptr;
+  decltype(&::eglGetDisplay) GetDisplay = nullptr;
+  decltype(&::eglInitialize) Initialize = nullptr;
+  decltype(&::eglBindAPI) BindAPI = nullptr;
+  decltype(&::eglChooseConfig) ChooseConfig = nullptr;
+  decltype(&::eglCreateContext) CreateContext = nullptr;
+  decltype(&::eglDestroyContext) DestroyContext = nullptr;
+  decltype(&::eglMakeCurrent) MakeCurrent = nullptr;
+  decltype(&::eglGetCurrentContext) GetCurrentContext = nullptr;
+  decltype(&::eglGetError) GetError = nullptr;
+};
+
+const Egl& egl() {
+  static const Egl loaded = [] {
+    Egl e;
+    void* lib = dlopen("libEGL.so.1", RTLD_NOW | RTLD_GLOBAL);
+    if (!lib) throw std::runtime_error(std::string("libEGL.so.1 could not be loaded (") + dlerror() +
+                                       "); install libegl1 and Mesa's EGL (libegl-mesa0), or use --gl-binding xlib");
+    auto sym = [lib](auto& fn, const char* name) {
+      fn = reinterpret_cast<std::remove_reference_t<decltype(fn)>>(dlsym(lib, name));
+      if (!fn) throw std::runtime_error(std::string("libEGL.so.1 has no ") + name);
+    };
+    sym(e.GetProcAddress, "eglGetProcAddress");
+    sym(e.GetDisplay, "eglGetDisplay");
+    sym(e.Initialize, "eglInitialize");
+    sym(e.BindAPI, "eglBindAPI");
+    sym(e.ChooseConfig, "eglChooseConfig");
+    sym(e.CreateContext, "eglCreateContext");
+    sym(e.DestroyContext, "eglDestroyContext");
+    sym(e.MakeCurrent, "eglMakeCurrent");
+    sym(e.GetCurrentContext, "eglGetCurrentContext");
+    sym(e.GetError, "eglGetError");
+    return e;
+  }();
+  return loaded;
+}
+
 std::string egl_error() {
   char buf[32];
-  std::snprintf(buf, sizeof buf, "EGL error 0x%04x", eglGetError());
+  std::snprintf(buf, sizeof buf, "EGL error 0x%04x", egl().GetError());
   return buf;
 }
 
@@ -41,26 +84,26 @@ class EglContext final : public XrGlContext {
  public:
   EglContext() {
     auto get_platform_display =
-        reinterpret_cast<PFNEGLGETPLATFORMDISPLAYEXTPROC>(eglGetProcAddress("eglGetPlatformDisplayEXT"));
+        reinterpret_cast<PFNEGLGETPLATFORMDISPLAYEXTPROC>(egl().GetProcAddress("eglGetPlatformDisplayEXT"));
     if (get_platform_display) display_ = get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
-    if (display_ == EGL_NO_DISPLAY) display_ = eglGetDisplay(EGL_DEFAULT_DISPLAY);
+    if (display_ == EGL_NO_DISPLAY) display_ = egl().GetDisplay(EGL_DEFAULT_DISPLAY);
     EGLint major = 0, minor = 0;
-    if (display_ == EGL_NO_DISPLAY || !eglInitialize(display_, &major, &minor)) {
+    if (display_ == EGL_NO_DISPLAY || !egl().Initialize(display_, &major, &minor)) {
       throw std::runtime_error("no EGL display for the XR_MNDX_egl_enable binding (" + egl_error() +
                                "); install Mesa's EGL (libegl-mesa0) or use --gl-binding xlib with an X display");
     }
-    if (!eglBindAPI(EGL_OPENGL_API)) throw std::runtime_error("eglBindAPI(EGL_OPENGL_API) failed: " + egl_error());
+    if (!egl().BindAPI(EGL_OPENGL_API)) throw std::runtime_error("eglBindAPI(EGL_OPENGL_API) failed: " + egl_error());
     const EGLint attrs[] = {EGL_SURFACE_TYPE,    EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_RED_SIZE, 8,
                             EGL_GREEN_SIZE,      8,               EGL_BLUE_SIZE,       8,              EGL_NONE};
     EGLint n = 0;
-    if (!eglChooseConfig(display_, attrs, &config_, 1, &n) || n < 1) {
+    if (!egl().ChooseConfig(display_, attrs, &config_, 1, &n) || n < 1) {
       throw std::runtime_error("no EGL config with desktop GL (" + egl_error() + ")");
     }
-    context_ = eglCreateContext(display_, config_, EGL_NO_CONTEXT, nullptr);
+    context_ = egl().CreateContext(display_, config_, EGL_NO_CONTEXT, nullptr);
     if (context_ == EGL_NO_CONTEXT) throw std::runtime_error("eglCreateContext failed: " + egl_error());
     binding_.type = XR_TYPE_GRAPHICS_BINDING_EGL_MNDX;
     binding_.next = nullptr;
-    binding_.getProcAddress = eglGetProcAddress;
+    binding_.getProcAddress = egl().GetProcAddress;
     binding_.display = display_;
     binding_.config = config_;
     binding_.context = context_;
@@ -69,16 +112,16 @@ class EglContext final : public XrGlContext {
   }
   ~EglContext() override {
     if (context_ != EGL_NO_CONTEXT) {
-      if (eglGetCurrentContext() == context_) eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
-      eglDestroyContext(display_, context_);
+      if (egl().GetCurrentContext() == context_) egl().MakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+      egl().DestroyContext(display_, context_);
     }
   }
   void make_current() override {
-    if (!eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, context_)) {
+    if (!egl().MakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, context_)) {
       throw std::runtime_error("eglMakeCurrent failed for the XR GL context: " + egl_error());
     }
   }
-  void release() override { eglMakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT); }
+  void release() override { egl().MakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT); }
   const void* binding() const override { return &binding_; }
   GlBindingKind kind() const override { return GlBindingKind::kEgl; }
 
