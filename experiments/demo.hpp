@@ -8,6 +8,8 @@
 //
 // Outputs in out_dir: frame_XXX.png (the marked frame of every step), demo.avi (the same frames,
 // Motion-JPEG at the 10 Hz control rate), contact_sheet.png (captioned tiles across the episode),
+// headset_grasp_select.png / headset_place_select.png (the simulated headset's view, left eye | right
+// eye, in the frame of each select; not written where the simulator renders with OSMesa),
 // summary.json (episode, anchors, task outcome, per-frame mask statistics, timings), anchors.db (the
 // in-process server's store).
 #pragma once

@@ -29,8 +29,10 @@ int main(int argc, char** argv) {
       "demo",
       "one MuJoCo pick-and-place by the scripted expert under an orbiting camera, its grasp (green) and place "
       "(blue) anchors re-projected by the anchor server into every frame; the grasp anchor, authored by ray-cast "
-      "and checked against the episode's, is retired at the grasp. Writes to --out: frame_XXX.png, demo.avi "
-      "(MJPG, 10 fps), contact_sheet.png, summary.json. Exits 3 if the expert fails the task");
+      "and checked against the episode's, is retired at the grasp. The anchors are authored in XR on the simulated "
+      "headset, which shows the scene. Writes to --out: frame_XXX.png, demo.avi (MJPG, 10 fps), contact_sheet.png, "
+      "headset_grasp_select.png and headset_place_select.png (what the headset showed at the two selects), "
+      "summary.json. Exits 3 if the expert fails the task");
   demo_cmd->add_option("--out", demo.out_dir, "output folder")->capture_default_str();
   demo_cmd->add_option("--size", size, "image width height, pixels")->expected(2)->capture_default_str();
   demo_cmd->add_option("--mode", demo.mode, "mask mode: decal (occlusion-aware), disk, or fixed (the paper's baseline)")

@@ -196,7 +196,7 @@ struct SessionObj {
   std::chrono::steady_clock::time_point wall_t0;
   // What the headset showed (SIM_HEADSET_CAPTURE_DIR).
   bool select_was_down = false;
-  int64_t frames_ended = 0, frames_with_layers = 0, captures = 0;
+  int64_t frames_ended = 0, captures = 0;
 };
 
 struct HapticRecord {
@@ -994,7 +994,6 @@ XRAPI_ATTR XrResult XRAPI_CALL EndFrame(XrSession session, const XrFrameEndInfo*
   }
   s->frame_begun = false;
   ++s->frames_ended;
-  if (!projections.empty()) ++s->frames_with_layers;
   // What the headset showed: the first projection layer, both eyes side by side.
   const bool select_down = inst->trace.at(trace_time_s(*s, info->displayTime)).select;
   const bool select_edge = select_down && !s->select_was_down;
