@@ -110,6 +110,8 @@ class EglContext final : public XrGlContext {
     make_current();
     read_version();
   }
+  // The display is never eglTerminate'd: EGL displays are one per process and platform, shared with the
+  // headset view's renderer context (terminating would pull its context away).
   ~EglContext() override {
     if (context_ != EGL_NO_CONTEXT) {
       if (egl().GetCurrentContext() == context_) egl().MakeCurrent(display_, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
