@@ -4,6 +4,7 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "spacevla/projection/camera.hpp"
 #include "trace.hpp"
 
 namespace spacevla::xr_client {
@@ -12,18 +13,11 @@ std::string sim_headset_manifest() { return SIM_HEADSET_MANIFEST; }
 
 Eigen::Isometry3d head_looking_at(const Eigen::Isometry3d& T_world_stage, const Eigen::Vector3d& head_world,
                                   const Eigen::Vector3d& target_world) {
-  const Eigen::Isometry3d T_stage_world = T_world_stage.inverse();
-  const Eigen::Vector3d head = T_stage_world * head_world;
-  const Eigen::Vector3d forward = (T_stage_world * target_world - head).normalized();
-  // An OpenXR view looks down its -z with y up; STAGE's y is up.
-  const Eigen::Vector3d z = -forward;
-  const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear().col(0) = x;
-  T.linear().col(1) = z.cross(x);
-  T.linear().col(2) = z;
-  T.translation() = head;
-  return T;
+  // projection's look-at (optical frame, world z up), in the OpenXR view's axes (MuJoCo's: -z forward,
+  // y up), then in STAGE.
+  const Eigen::Isometry3d T_world_view =
+      projection::T_world_mjcam_from_optical(projection::look_at(head_world, target_world));
+  return T_world_stage.inverse() * T_world_view;
 }
 
 void write_selection_trace(const std::string& path, const Eigen::Isometry3d& T_world_stage,
