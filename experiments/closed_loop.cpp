@@ -78,6 +78,7 @@ struct Pool {
       try {
         sim_backend::SimOptions so;
         so.assets_dir = options.assets_dir;
+        so.rules.time_limit_s = sim_backend::time_limit_for_steps(options.max_steps);
         sim_backend::Simulator sim(so);
         std::unique_ptr<loop::AnchorClient> client;
         std::unique_ptr<loop::AnchorMarker> marker;

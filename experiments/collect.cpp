@@ -210,6 +210,7 @@ class Worker {
   static sb::SimOptions sim_options(const CollectOptions& o) {
     sb::SimOptions s;
     s.assets_dir = o.assets_dir;
+    s.rules.time_limit_s = sb::time_limit_for_steps(o.max_steps);
     return s;
   }
 

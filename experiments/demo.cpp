@@ -290,6 +290,7 @@ int run_demo(const DemoOptions& options) {
   sim_options.orbit_radius_m = kOrbitRadiusM;
   sim_options.orbit_height_m = kOrbitHeightM;
   sim_options.orbit_period_s = kOrbitPeriodS;
+  sim_options.rules.time_limit_s = sb::time_limit_for_steps(options.max_steps);
   sb::Simulator sim(sim_options);
   sb::EpisodeConfig config;
   config.seed = options.seed;

@@ -206,6 +206,10 @@ int main(int argc, char** argv) {
   rollout_cmd->add_option("--max-steps", rollout.max_steps, "control steps per episode")->capture_default_str();
   rollout_cmd->add_option("--workers", rollout.workers, "episodes in parallel")->capture_default_str();
   rollout_cmd->add_flag("--no-anchors", rollout_no_anchors, "unmarked frames (for a no-anchor checkpoint)");
+  spacevla::tinyvla::TinyVlaPolicyOptions rollout_policy;
+  rollout_cmd->add_option("--ensemble-decay", rollout_policy.ensemble_decay,
+                          "temporal ensemble: weight exp(-decay * age) of each past chunk's prediction")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   rollout_cmd->add_option("--json", rollout_json, "write the per-episode results here");
   rollout_cmd->callback([&] {
     for (int i = 0; i < rollout_episodes; ++i) rollout.seeds.push_back(rollout_seed + static_cast<uint64_t>(i));
@@ -216,7 +220,7 @@ int main(int argc, char** argv) {
     const int threads = std::max(1, 2 / std::max(1, rollout.workers));
     const ClosedLoopSummary s = run_closed_loop(
         [&] {
-          spacevla::tinyvla::TinyVlaPolicyOptions po;
+          spacevla::tinyvla::TinyVlaPolicyOptions po = rollout_policy;
           po.threads = threads;
           return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>(rollout_checkpoint, po);
         },

@@ -11,6 +11,7 @@
 
 #include "closed_loop.hpp"
 #include "collect.hpp"
+#include "spacevla/policy/hold_policy.hpp"
 #include "spacevla/tinyvla/tinyvla_policy.hpp"
 #include "train.hpp"
 
@@ -98,9 +99,26 @@ TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
   const auto s = ex::run_closed_loop(
       [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((out / "best").string()); }, c);
   ASSERT_EQ(s.episodes.size(), 1u);
-  EXPECT_EQ(s.episodes[0].end_reason, "step_limit") << s.episodes[0].message;
+  // The step budget is the task's time limit (20 steps = 2 s of simulated time).
+  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
   EXPECT_EQ(s.episodes[0].steps, 20);
   fs::remove_all(out);
+}
+
+// A closed loop asked for more than the task monitor's default 30 s (300 steps) gets them: the
+// episode is timed out at the step budget, not at the default.
+TEST(ClosedLoop, TheStepBudgetIsTheTasksTimeLimit) {
+  ex::ClosedLoopOptions c;
+  c.seeds = {7};
+  c.width = 64;
+  c.height = 64;
+  c.max_steps = 310;
+  c.assets_dir = SPACEVLA_ASSETS_DIR;
+  const auto s = ex::run_closed_loop([] { return std::make_unique<spacevla::policy::HoldPolicy>(); }, c);
+  ASSERT_EQ(s.episodes.size(), 1u);
+  EXPECT_EQ(s.episodes[0].steps, 310) << s.episodes[0].message;
+  EXPECT_EQ(s.episodes[0].end_reason, "time_limit");
+  EXPECT_FALSE(s.episodes[0].grasp_success);
 }
 
 TEST(Train, DaggerRoundAddsExpertLabelledFrames) {

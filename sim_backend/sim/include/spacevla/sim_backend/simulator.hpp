@@ -49,6 +49,10 @@ enum class CameraMotion { kStatic, kOrbit, kJitter, kScripted };
 // "static" | "orbit" | "jitter" | "scripted"; throws std::invalid_argument naming the accepted ones.
 CameraMotion parse_camera_motion(const std::string& name);
 
+// The task's time limit (TaskRules::time_limit_s, simulated seconds) for a budget of control steps:
+// what a --max-steps option must set, or the monitor's default 30 s ends the episode at 300 steps.
+inline double time_limit_for_steps(int steps) { return steps * CartesianControllerConfig{}.control_period_s; }
+
 struct SimOptions {
   std::string assets_dir = default_assets_dir();
   std::string gl_backend = "auto";
