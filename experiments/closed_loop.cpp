@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <fstream>
 #include <unistd.h>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -158,21 +159,46 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
   ClosedLoopSummary summary;
   summary.episodes.resize(options.seeds.size());
   std::mutex mutex;
+  std::ofstream trace;
+  if (!options.trace_path.empty()) {
+    trace.open(options.trace_path);
+    if (!trace) throw std::runtime_error("cannot write the trace " + options.trace_path);
+  }
   Pool pool(options);
   pool.run(make_policy, [&](std::size_t i, loop::EpisodeRunner& runner, policy::Policy& policy) {
     loop::PolicySource actor(policy);
+    sim_backend::ExpertConfig expert_config;
+    expert_config.plan_from_measured = true;  // it labels states it did not drive to
+    expert_config.max_step_m = options.labeller_step_m;
+    loop::ExpertSource expert(expert_config);
     loop::RunOptions ro;
     ro.max_steps = options.max_steps;
+    if (trace.is_open()) ro.labeller = &expert;
     double act_ms = 0;
     GripperTrack track;
+    std::string lines;
     const auto out = runner.run(episode_config(options, options.seeds[i]), actor, ro, [&](const loop::StepRecord& r) {
       act_ms += r.act_ms;
       track.update(runner.simulator(), r);
+      if (!trace.is_open() || !r.has_action) return;
+      const Eigen::Vector3d p_grasp = r.obs.T_world_object * runner.simulator().episode().anchors.p_object_grasp;
+      const Eigen::Vector3d offset = r.obs.T_world_tcp.translation() - p_grasp;
+      lines += nlohmann::json{{"seed", options.seeds[i]},
+                              {"step", r.step_index},
+                              {"stage", policy::to_string(r.stage)},
+                              {"tcp_minus_grasp_m", {offset.x(), offset.y(), offset.z()}},
+                              {"gripper_opening", r.obs.gripper_opening},
+                              {"executed", r.executed},
+                              {"expert", r.label},
+                              {"expert_phase", r.labeller_phase}}
+                   .dump() +
+               "\n";
     });
     ClosedLoopEpisode e = episode_record(options.seeds[i], runner.simulator(), out, act_ms);
     track.fill(&e);
     std::lock_guard<std::mutex> lock(mutex);
     summary.episodes[i] = e;
+    if (trace.is_open()) trace << lines;
     if (on_episode) on_episode(e);
   });
   return summary;
@@ -190,6 +216,7 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
     loop::PolicySource actor(policy);
     sim_backend::ExpertConfig expert_config;
     expert_config.plan_from_measured = true;  // it labels states it did not drive to
+    expert_config.max_step_m = o.labeller_step_m;
     loop::ExpertSource expert(expert_config);
     loop::RunOptions ro;
     ro.max_steps = o.max_steps;

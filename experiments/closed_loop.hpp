@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "collect.hpp"
 #include "spacevla/loop/anchor_marker.hpp"
 #include "spacevla/policy/policy.hpp"
 #include "spacevla/sim_backend/simulator.hpp"
@@ -36,6 +37,14 @@ struct ClosedLoopOptions {
   loop::MarkerOptions marker;
   std::string assets_dir = sim_backend::default_assets_dir();
   int workers = 1;
+  // The re-planning expert's translation per step when it labels (DAgger, trace_path): the step of the
+  // demonstrations the policy learnt from (their dataset's expert_step_m).
+  double labeller_step_m = kDemonstrationStepM;
+  // run_closed_loop only. Non-empty: one JSON line per step into this file (what went wrong where):
+  // the stage, the TCP's offset from the grasp-anchor centre (world, m), the gripper opening, the
+  // executed action, and what the re-planning expert would have done in the same state (a labeller,
+  // never executed) with its phase.
+  std::string trace_path;
 };
 
 struct ClosedLoopEpisode {

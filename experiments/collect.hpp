@@ -53,6 +53,12 @@
 
 namespace spacevla::experiments {
 
+// The expert's translation per step (each component, m) in recorded demonstrations: ~146 frames per
+// episode (the paper: ~150). Whatever labels a policy's states later (DAgger, rollout --trace) must use
+// the step of the data the policy learnt from: the expert's own default (ExpertConfig, 4 cm) is ~6x
+// the demonstrations' q99 and would be clipped by BOUNDS_Q99 normalisation, direction distorted.
+inline constexpr double kDemonstrationStepM = 0.007;
+
 struct CollectOptions {
   std::string out_dir = "out/dataset";
   std::string assets_dir;              // defaults to the source tree's assets/
@@ -67,7 +73,7 @@ struct CollectOptions {
   double train_fraction = 0.6;
   int max_steps = 300;                 // 30 s at 10 Hz: the task's time limit
   int max_attempts = 3;
-  double expert_step_m = 0.007;        // expert translation per step: ~146 frames per episode (the paper: ~150)
+  double expert_step_m = kDemonstrationStepM;
   // DART: Gaussian noise added to the executed actions' translation (m) and rotation (rad) components
   // (seeded per episode from the base seed and the episode's seed; the gripper never perturbed). The
   // recorded action stays the expert's clean one: its correction from the perturbed state. 0: off.

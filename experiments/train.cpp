@@ -185,19 +185,24 @@ int run_train(const TrainCommandOptions& o) {
   // ... and whether the data is marked (collect's config): closed-loop runs then mark their frames too.
   std::vector<uint64_t> val_seeds;
   bool anchors = true;
+  double labeller_step_m = kDemonstrationStepM;  // DAgger's expert labels at the demonstrations' step
   {
     std::ifstream in(fs::path(o.data_dir) / "dataset.json");
     const json manifest = json::parse(in);
     for (const auto& e : manifest["episodes"])
       if (e.value("split", "") == "val") val_seeds.push_back(e.value("seed", uint64_t{0}));
     if (val_seeds.size() > static_cast<std::size_t>(o.eval_episodes)) val_seeds.resize(static_cast<std::size_t>(o.eval_episodes));
-    if (manifest.contains("config")) anchors = manifest["config"].value("anchors", true);
+    if (manifest.contains("config")) {
+      anchors = manifest["config"].value("anchors", true);
+      labeller_step_m = manifest["config"].value("expert_step_m", kDemonstrationStepM);
+    }
   }
   auto closed_loop_options = [&](std::vector<uint64_t> seeds, int max_steps) {
     ClosedLoopOptions c;
     c.seeds = std::move(seeds);
     c.max_steps = max_steps;
     c.anchors = anchors;
+    c.labeller_step_m = labeller_step_m;
     if (!o.assets_dir.empty()) c.assets_dir = o.assets_dir;
     c.workers = o.workers;
     return c;

@@ -4,7 +4,9 @@
 // nothing written.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
+#include <map>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -119,6 +121,60 @@ TEST(ClosedLoop, TheStepBudgetIsTheTasksTimeLimit) {
   EXPECT_EQ(s.episodes[0].steps, 310) << s.episodes[0].message;
   EXPECT_EQ(s.episodes[0].end_reason, "time_limit");
   EXPECT_FALSE(s.episodes[0].grasp_success);
+}
+
+// The expert labels (DAgger) at the demonstrations' step, not at its own 4 cm default, which BOUNDS_Q99
+// normalisation would clip (direction distorted) to the data's 7 mm.
+TEST(ClosedLoop, DaggerLabelsAtTheDemonstrationsStep) {
+  ex::DaggerOptions d;
+  d.rollout.seeds = {7};
+  d.rollout.width = 64;
+  d.rollout.height = 64;
+  d.rollout.max_steps = 12;
+  d.rollout.assets_dir = SPACEVLA_ASSETS_DIR;
+  d.image_size = 64;
+  const auto frames = ex::collect_dagger([] { return std::make_unique<spacevla::policy::HoldPolicy>(); }, d, "t", nullptr);
+  ASSERT_EQ(frames.size(), 1u);
+  ASSERT_EQ(frames[0].labels.size(), 12u);
+  double largest_m = 0;
+  for (const auto& a : frames[0].labels)
+    for (int i = 0; i < 3; ++i) largest_m = std::max(largest_m, std::abs(a[i]));
+  EXPECT_LE(largest_m, ex::kDemonstrationStepM + 1e-9);
+  EXPECT_GT(largest_m, 0.9 * ex::kDemonstrationStepM);  // the transit goes at full demonstration speed
+}
+
+// rollout --trace: one line per executed step, with what the expert would have done there.
+TEST(ClosedLoop, TraceHasOneLinePerStepWithTheExpertsLabel) {
+  const fs::path trace = fs::temp_directory_path() / ("spacevla_trace_test_" + std::to_string(::getpid()) + ".jsonl");
+  ex::ClosedLoopOptions c;
+  c.seeds = {7, 8};
+  c.width = 64;
+  c.height = 64;
+  c.max_steps = 10;
+  c.workers = 2;
+  c.assets_dir = SPACEVLA_ASSETS_DIR;
+  c.trace_path = trace.string();
+  const auto s = ex::run_closed_loop([] { return std::make_unique<spacevla::policy::HoldPolicy>(); }, c);
+  ASSERT_EQ(s.episodes.size(), 2u);
+  std::ifstream in(trace);
+  std::map<uint64_t, int> lines_per_seed;
+  std::string line;
+  while (std::getline(in, line)) {
+    const nlohmann::json j = nlohmann::json::parse(line);
+    ++lines_per_seed[j.at("seed").get<uint64_t>()];
+    EXPECT_EQ(j.at("stage").get<std::string>(), "PRE_GRASP");
+    EXPECT_EQ(j.at("tcp_minus_grasp_m").size(), 3u);
+    // The hold policy holds still; the expert would move (towards the object) at the demonstrations' step.
+    const auto executed = j.at("executed").get<std::vector<double>>();
+    const auto expert = j.at("expert").get<std::vector<double>>();
+    ASSERT_EQ(executed.size(), 7u);
+    ASSERT_EQ(expert.size(), 7u);
+    EXPECT_EQ(executed[0], 0.0);
+    EXPECT_GT(std::abs(expert[0]) + std::abs(expert[1]) + std::abs(expert[2]), 0.001);
+    EXPECT_FALSE(j.at("expert_phase").get<std::string>().empty());
+  }
+  EXPECT_EQ(lines_per_seed, (std::map<uint64_t, int>{{7, 10}, {8, 10}}));
+  fs::remove(trace);
 }
 
 TEST(Train, DaggerRoundAddsExpertLabelledFrames) {
