@@ -118,6 +118,15 @@ sim_backend::EpisodeConfig episode_config(const ClosedLoopOptions& o, uint64_t s
   return c;
 }
 
+// The expert as a labeller of states a policy drove to: re-planning from the measured state, at the
+// demonstrations' step.
+sim_backend::ExpertConfig labelling_expert(const ClosedLoopOptions& o) {
+  sim_backend::ExpertConfig c;
+  c.plan_from_measured = true;
+  c.max_step_m = o.labeller_step_m;
+  return c;
+}
+
 // The TCP against the grasp anchor over an episode.
 struct GripperTrack {
   double closest_m = -1;
@@ -167,10 +176,7 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
   Pool pool(options);
   pool.run(make_policy, [&](std::size_t i, loop::EpisodeRunner& runner, policy::Policy& policy) {
     loop::PolicySource actor(policy);
-    sim_backend::ExpertConfig expert_config;
-    expert_config.plan_from_measured = true;  // it labels states it did not drive to
-    expert_config.max_step_m = options.labeller_step_m;
-    loop::ExpertSource expert(expert_config);
+    loop::ExpertSource expert(labelling_expert(options));
     loop::RunOptions ro;
     ro.max_steps = options.max_steps;
     if (trace.is_open()) ro.labeller = &expert;
@@ -201,6 +207,7 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
     if (trace.is_open()) trace << lines;
     if (on_episode) on_episode(e);
   });
+  if (trace.is_open() && !trace.flush()) throw std::runtime_error("cannot write the trace " + options.trace_path);
   return summary;
 }
 
@@ -214,10 +221,7 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
   Pool pool(o);
   pool.run(make_policy, [&](std::size_t i, loop::EpisodeRunner& runner, policy::Policy& policy) {
     loop::PolicySource actor(policy);
-    sim_backend::ExpertConfig expert_config;
-    expert_config.plan_from_measured = true;  // it labels states it did not drive to
-    expert_config.max_step_m = o.labeller_step_m;
-    loop::ExpertSource expert(expert_config);
+    loop::ExpertSource expert(labelling_expert(o));
     loop::RunOptions ro;
     ro.max_steps = o.max_steps;
     ro.labeller = &expert;

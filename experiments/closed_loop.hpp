@@ -5,7 +5,8 @@
 //   run_closed_loop   N episodes (given seeds) with the policy acting on the marked frames; per
 //                     episode the task events, distances and how it ended; workers in parallel, each
 //                     with its own Simulator, anchor marker (in process, on one shared engine) and
-//                     policy instance (stateful policies keep per-episode state).
+//                     policy instance (stateful policies keep per-episode state); optionally a
+//                     per-step trace with the expert's label for each state (trace_path).
 //   collect_dagger    the same rollouts with the privileged expert as the LABELLER (re-planning from
 //                     the measured state, never executed): every visited state becomes a training
 //                     sample labelled with the expert's action (DAgger, Ross et al. 2011).

@@ -3,12 +3,15 @@
 //   * offline: on expert episodes of held-out seeds (the val split's kind, recorded live through the
 //     episode runner), the next-step translation error of chunk[0] stays within the figure measured
 //     when they were trained (training.json beside them), with margin;
-//   * closed loop: a few static-camera episodes run to their end with valid actions, and the gripper
-//     gets at least as close to the grasp anchor as when the weights were shipped. Whatever the
-//     success count, this guards the weights against regressions in the sim, the marks or the action
-//     convention: any of those moves the arm elsewhere.
+//   * closed loop: a few static-camera episodes run to their end with valid actions, and the median
+//     of the gripper's closest approach to the grasp anchor stays below a bound that the shipped
+//     policy's own spread (40 fresh episodes) exceeds in fewer than 1 in 1000 draws, and that the
+//     no-anchor baseline (median ~16 cm) never meets. Whatever the success count, this guards the
+//     weights against regressions in the sim, the marks or the action convention: any of those moves
+//     the arm elsewhere.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -115,14 +118,17 @@ TEST(ShippedPolicy, ClosedLoopGetsAsCloseToTheGraspAnchorAsShipped) {
   const auto s = ex::run_closed_loop([] {
     return std::make_unique<tinyvla::TinyVlaPolicy>((kPolicies / "tinyvla_anchors").string());
   }, c);
-  double closest_sum = 0;
+  std::vector<double> closest_m;
   for (const auto& e : s.episodes) {
     EXPECT_TRUE(e.end_reason == "task_done" || e.end_reason == "step_limit" || e.end_reason == "time_limit") << e.seed << ": " << e.message;
-    closest_sum += e.closest_to_grasp_m;
+    EXPECT_GE(e.closest_to_grasp_m, 0) << e.seed;
+    closest_m.push_back(e.closest_to_grasp_m);
   }
-  const double mean_closest_m = closest_sum / double(s.episodes.size());
-  std::printf("closed loop: full task %d/%zu, mean closest approach to the grasp anchor %.1f cm\n", s.full_successes(),
-              s.episodes.size(), 100 * mean_closest_m);
+  ASSERT_EQ(closest_m.size(), 4u);
+  std::sort(closest_m.begin(), closest_m.end());
+  const double median_closest_m = 0.5 * (closest_m[1] + closest_m[2]);
+  std::printf("closed loop: full task %d/%zu, median closest approach to the grasp anchor %.1f cm\n", s.full_successes(),
+              s.episodes.size(), 100 * median_closest_m);
   EXPECT_GE(s.full_successes(), shipped.at("closed_loop_full_success").get<int>());
-  EXPECT_LT(mean_closest_m, shipped.at("closed_loop_mean_closest_m").get<double>() * 1.25 + 0.005);
+  EXPECT_LT(median_closest_m, shipped.at("closed_loop_median_closest_max_m").get<double>());
 }

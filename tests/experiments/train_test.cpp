@@ -1,7 +1,8 @@
 // spacevla train end to end on a tiny real dataset (4 expert episodes at 64x64 from collect): it
 // trains, validates, writes the checkpoints, training.json and the loss curve, the best checkpoint
 // loads as a policy and acts in closed loop; a broken dataset is refused naming the file, with
-// nothing written.
+// nothing written. Closed-loop runs (run_closed_loop, collect_dagger) with the hold policy: the step
+// budget is the task's time limit, the expert labels at the demonstrations' step, the per-step trace.
 #include <gtest/gtest.h>
 
 #include <cmath>
