@@ -23,6 +23,17 @@ namespace ex = spacevla::experiments;
 
 namespace {
 
+// A closed loop of `seeds` at 64x64, `max_steps` steps each.
+ex::ClosedLoopOptions small_loop(std::vector<uint64_t> seeds, int max_steps) {
+  ex::ClosedLoopOptions c;
+  c.seeds = std::move(seeds);
+  c.width = 64;
+  c.height = 64;
+  c.max_steps = max_steps;
+  c.assets_dir = SPACEVLA_ASSETS_DIR;
+  return c;
+}
+
 const fs::path& tiny_dataset() {
   static const fs::path dir = [] {
     ex::CollectOptions o;
@@ -93,12 +104,7 @@ TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
   // The best checkpoint serves as a policy: valid actions in closed loop (whatever it achieves).
   spacevla::tinyvla::TinyVlaPolicy policy((out / "best").string());
   EXPECT_EQ(policy.unnorm_keys(), std::vector<std::string>{"spacevla_tabletop"});
-  ex::ClosedLoopOptions c;
-  c.seeds = {7};
-  c.width = 64;
-  c.height = 64;
-  c.max_steps = 20;
-  c.assets_dir = SPACEVLA_ASSETS_DIR;
+  const ex::ClosedLoopOptions c = small_loop({7}, 20);
   const auto s = ex::run_closed_loop(
       [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((out / "best").string()); }, c);
   ASSERT_EQ(s.episodes.size(), 1u);
@@ -111,12 +117,7 @@ TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
 // A closed loop asked for more than the task monitor's default 30 s (300 steps) gets them: the
 // episode is timed out at the step budget, not at the default.
 TEST(ClosedLoop, TheStepBudgetIsTheTasksTimeLimit) {
-  ex::ClosedLoopOptions c;
-  c.seeds = {7};
-  c.width = 64;
-  c.height = 64;
-  c.max_steps = 310;
-  c.assets_dir = SPACEVLA_ASSETS_DIR;
+  const ex::ClosedLoopOptions c = small_loop({7}, 310);
   const auto s = ex::run_closed_loop([] { return std::make_unique<spacevla::policy::HoldPolicy>(); }, c);
   ASSERT_EQ(s.episodes.size(), 1u);
   EXPECT_EQ(s.episodes[0].steps, 310) << s.episodes[0].message;
@@ -128,11 +129,7 @@ TEST(ClosedLoop, TheStepBudgetIsTheTasksTimeLimit) {
 // normalisation would clip (direction distorted) to the data's 7 mm.
 TEST(ClosedLoop, DaggerLabelsAtTheDemonstrationsStep) {
   ex::DaggerOptions d;
-  d.rollout.seeds = {7};
-  d.rollout.width = 64;
-  d.rollout.height = 64;
-  d.rollout.max_steps = 12;
-  d.rollout.assets_dir = SPACEVLA_ASSETS_DIR;
+  d.rollout = small_loop({7}, 12);
   d.image_size = 64;
   const auto frames = ex::collect_dagger([] { return std::make_unique<spacevla::policy::HoldPolicy>(); }, d, "t", nullptr);
   ASSERT_EQ(frames.size(), 1u);
@@ -147,13 +144,8 @@ TEST(ClosedLoop, DaggerLabelsAtTheDemonstrationsStep) {
 // rollout --trace: one line per executed step, with what the expert would have done there.
 TEST(ClosedLoop, TraceHasOneLinePerStepWithTheExpertsLabel) {
   const fs::path trace = fs::temp_directory_path() / ("spacevla_trace_test_" + std::to_string(::getpid()) + ".jsonl");
-  ex::ClosedLoopOptions c;
-  c.seeds = {7, 8};
-  c.width = 64;
-  c.height = 64;
-  c.max_steps = 10;
+  ex::ClosedLoopOptions c = small_loop({7, 8}, 10);
   c.workers = 2;
-  c.assets_dir = SPACEVLA_ASSETS_DIR;
   c.trace_path = trace.string();
   const auto s = ex::run_closed_loop([] { return std::make_unique<spacevla::policy::HoldPolicy>(); }, c);
   ASSERT_EQ(s.episodes.size(), 2u);
