@@ -5,6 +5,7 @@
 #include <fstream>
 #include <unistd.h>
 #include <mutex>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -176,10 +177,10 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
   Pool pool(options);
   pool.run(make_policy, [&](std::size_t i, loop::EpisodeRunner& runner, policy::Policy& policy) {
     loop::PolicySource actor(policy);
-    loop::ExpertSource expert(labelling_expert(options));
     loop::RunOptions ro;
     ro.max_steps = options.max_steps;
-    if (trace.is_open()) ro.labeller = &expert;
+    std::optional<loop::ExpertSource> expert;  // the trace's labeller, only when tracing
+    if (trace.is_open()) ro.labeller = &expert.emplace(labelling_expert(options));
     double act_ms = 0;
     GripperTrack track;
     std::string lines;
