@@ -239,6 +239,11 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
       if (ep.instruction.empty()) ep.instruction = o.anchors ? loop::kAnchorInstruction : loop::kNoAnchorInstruction;
       tinyvla::downsample_frame(r.marked, options.image_size, &small);
       ep.images.push_back(small.clone());
+      if (options.depth) {
+        if (r.obs.frame.depth_m.empty()) throw std::runtime_error("DAgger: no depth rendered for a depth network");
+        ep.depth.emplace_back();
+        tinyvla::downsample_depth(r.obs.frame.depth_m, options.image_size, &ep.depth.back());
+      }
       ep.proprio.push_back(tinyvla::proprio_features(r.obs.T_world_tcp, r.obs.gripper_opening, r.stage));
       ep.labels.push_back(r.label);
       ep.stages.push_back(r.stage);

@@ -82,6 +82,7 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
 struct DaggerOptions {
   ClosedLoopOptions rollout;  // seeds, camera, size, steps
   int image_size = 128;       // the frames are stored downsampled to the network's input
+  bool depth = false;         // also each step's depth (a depth network's DAgger)
 };
 
 // One DAgger round: the policy acts, the expert labels. Returns one EpisodeFrames per rollout (train

@@ -120,6 +120,7 @@ json config_json(const CollectOptions& o) {
     config["dart_sigma_m"] = o.dart_sigma_m;
     config["dart_sigma_rad"] = o.dart_sigma_rad;
   }
+  if (o.depth) config["depth"] = true;
   return config;
 }
 
@@ -222,6 +223,7 @@ class Worker {
     config.camera_motion = camera_for(options_.camera, seed);
     config.width = options_.width;
     config.height = options_.height;
+    config.want_depth = options_.depth;  // (the runner asks for it too when it marks frames)
     sb::ExpertConfig expert;
     expert.max_step_m = options_.expert_step_m;
     // With DART noise the executed motion is not the expert's: it must re-plan from the measured state
@@ -236,6 +238,7 @@ class Worker {
 
     fs::create_directories(dir / "frames" / "raw");
     fs::create_directories(dir / "frames" / "marked");
+    if (options_.depth) fs::create_directories(dir / "frames" / "depth");
     std::ofstream trajectory(dir / "trajectory.jsonl");
     std::ofstream train(dir / "openvla_train.jsonl");
     const std::string instruction = options_.anchors ? loop::kAnchorInstruction : loop::kNoAnchorInstruction;
@@ -258,6 +261,11 @@ class Worker {
           const std::string name = frame_name(k);
           pj::write_png_rgb((dir / "frames" / "raw" / name).string(), r.obs.frame.rgb);
           pj::write_png_rgb((dir / "frames" / "marked" / name).string(), r.marked);
+          if (options_.depth) {
+            if (r.obs.frame.depth_m.empty())
+              throw std::runtime_error("collect --depth: the simulator rendered no depth for step " + std::to_string(k));
+            pj::write_png_depth_mm((dir / "frames" / "depth" / name).string(), r.obs.frame.depth_m);
+          }
           ++frame_count;
           json row = {{"step", k},
                       {"time_s", r.obs.time_s},

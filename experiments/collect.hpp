@@ -18,6 +18,8 @@
 //                                  the uninterrupted one (every file, the manifest's names included)
 //     frames/raw/NNNN.png          the rendered RGB observation of step NNNN
 //     frames/marked/NNNN.png       the same with the anchor masks composited (what the VLA sees)
+//     frames/depth/NNNN.png        with --depth: the rendered depth, 16-bit PNG in millimetres
+//                                  along the optical axis, 0 = no surface
 //     trajectory.jsonl             per observation: time, joints, tcp pose, gripper opening, the
 //                                  action taken from it (null on the last; the expert's clean label),
 //                                  gripper command, task stage, expert phase, object pose, task
@@ -79,6 +81,9 @@ struct CollectOptions {
   // recorded action stays the expert's clean one: its correction from the perturbed state. 0: off.
   double dart_sigma_m = 0;
   double dart_sigma_rad = 0;
+  // Also write each step's rendered depth (frames/depth/NNNN.png, image_io.hpp's 16-bit millimetres):
+  // what a depth-using policy (tinyvla --depth) trains on. Recorded in collect_config.json only when on.
+  bool depth = false;
   std::string server;                  // host:port of a running anchor server; empty = start one in-process
   std::string token;
   std::string dataset_name = "spacevla_tabletop";

@@ -112,6 +112,9 @@ int main(int argc, char** argv) {
   collect_cmd->add_option("--dart-sigma-rad", collect.dart_sigma_rad,
                           "DART: std. deviation of the noise added to each executed rotation component, radians")
       ->capture_default_str();
+  collect_cmd->add_flag("--depth", collect.depth,
+                        "also write each step's depth (frames/depth/NNNN.png: 16-bit PNG, millimetres along the "
+                        "optical axis, 0 = no surface), for a policy trained with depth (train --depth)");
   collect_cmd->add_option("--server", collect.server, "use a running anchor server (host:port) instead of starting one");
   collect_cmd->add_option("--token", collect.token, "bearer token for --server")->envname("SPACEVLA_TOKEN");
   collect_cmd->add_option("--assets", collect.assets_dir, "asset folder")->capture_default_str();
@@ -165,6 +168,9 @@ int main(int argc, char** argv) {
                         "weight of the loss that puts keypoints 0 / 1 / 2 on the grasp mark, the place mark and the "
                         "TCP's image (0: off)")
       ->capture_default_str();
+  train_cmd->add_flag("--depth", train.model.use_depth,
+                      "also feed the depth (a dataset from collect --depth): a sixth input channel and a 3D point per "
+                      "keypoint; with --init from a checkpoint without depth, its weights grow into the new network");
   train_cmd->add_option("--mixture", train.model.mixture_components, "Gaussians per action dimension in the bin head")
       ->capture_default_str();
   train_cmd->add_option("--init", train.init_dir, "start from this checkpoint folder's weights (same network and data)");

@@ -123,12 +123,15 @@ int run_train(const TrainCommandOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   try {
     std::unique_ptr<Progress> progress;
-    data = tinyvla::load_dataset(o.data_dir, o.model.image_size, o.threads, [&](int done, int total) {
-      if (o.quiet) return;
-      if (!progress) progress = std::make_unique<Progress>("load", total, 0);
-      progress->advance();
-      (void)done;
-    });
+    data = tinyvla::load_dataset(
+        o.data_dir, o.model.image_size, o.threads,
+        [&](int done, int total) {
+          if (o.quiet) return;
+          if (!progress) progress = std::make_unique<Progress>("load", total, 0);
+          progress->advance();
+          (void)done;
+        },
+        o.model.use_depth);
     if (progress) progress->finish();
   } catch (const tinyvla::DatasetError& e) {
     std::cerr << "spacevla train: " << e.what() << "\n";
@@ -282,6 +285,7 @@ int run_train(const TrainCommandOptions& o) {
       seeds.push_back(o.dagger_seed + static_cast<uint64_t>(round) * 10000 + static_cast<uint64_t>(i));
     d.rollout = closed_loop_options(seeds, o.dagger_max_steps);
     d.image_size = o.model.image_size;
+    d.depth = o.model.use_depth;
     std::unique_ptr<Progress> bar;
     if (!o.quiet) bar = std::make_unique<Progress>("dagger r" + std::to_string(round), o.dagger_episodes, 0);
     ClosedLoopSummary rollouts;

@@ -21,7 +21,7 @@ policy::Action ExpertSource::act(const StepContext& ctx) {
 
 policy::Action PolicySource::act(const StepContext& ctx) {
   input_.rgb_marked = ctx.marked;  // a header copy: the runner keeps the pixels alive for the call
-  if (options_.send_depth) {
+  if (options_.send_depth || policy_.wants_depth()) {
     input_.depth_m = ctx.obs.frame.depth_m;
   } else {
     input_.depth_m.release();

@@ -38,6 +38,37 @@ void write_png_rgb(const std::string& path, const cv::Mat3b& rgb) {
   if (!ok) throw std::runtime_error("cannot write PNG '" + path + "'");
 }
 
+void write_png_depth_mm(const std::string& path, const cv::Mat1f& depth_m) {
+  if (depth_m.empty()) throw std::runtime_error("cannot write an empty depth image to '" + path + "'");
+  cv::Mat_<uint16_t> mm(depth_m.size());
+  for (int r = 0; r < depth_m.rows; ++r) {
+    const float* in = depth_m.ptr<float>(r);
+    uint16_t* out = mm.ptr<uint16_t>(r);
+    for (int c = 0; c < depth_m.cols; ++c) {
+      const float d = in[c];
+      // !(d > 0) also catches NaN; past 65.534 m a count would wrap.
+      out[c] = (!(d > 0.0f) || !(d < 65.5345f)) ? uint16_t{0} : static_cast<uint16_t>(d * 1000.0f + 0.5f);
+    }
+  }
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, mm);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot write depth PNG '" + path + "': " + e.what());
+  }
+  if (!ok) throw std::runtime_error("cannot write depth PNG '" + path + "'");
+}
+
+cv::Mat1f read_png_depth_m(const std::string& path) {
+  const cv::Mat raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+  if (raw.empty()) throw std::runtime_error("cannot read depth PNG '" + path + "' (missing or not an image)");
+  if (raw.type() != CV_16UC1)
+    throw std::runtime_error("depth PNG '" + path + "' is not 16-bit single-channel (millimetres)");
+  cv::Mat1f metres;
+  raw.convertTo(metres, CV_32F, 1e-3);
+  return metres;
+}
+
 cv::Size png_size(const std::string& bytes) {
   if (bytes.empty()) throw std::runtime_error("PNG data is empty");
   // 8-byte signature, then the IHDR chunk: length (4), "IHDR", width (4, big-endian), height (4).

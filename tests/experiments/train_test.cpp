@@ -44,6 +44,7 @@ const fs::path& tiny_dataset() {
     o.width = 64;
     o.height = 64;
     o.camera = "static";
+    o.depth = true;  // for the depth network's test; the others leave it unread
     o.progress = false;
     fs::remove_all(o.out_dir);
     ex::run_collect(o);
@@ -187,6 +188,47 @@ TEST(Train, DaggerRoundAddsExpertLabelledFrames) {
   EXPECT_EQ(epochs[1]["round"].get<int>(), 1);
   EXPECT_EQ(epochs[1]["train_frames"].get<std::size_t>(), epochs[0]["train_frames"].get<std::size_t>() + 30);
   fs::remove_all(t.out_dir);
+}
+
+// collect --depth -> train --depth --init (a network without depth grows) -> a policy that is sent the
+// rendered depth in closed loop (PolicySource asks wants_depth()); a dataset without a depth frame is
+// named.
+TEST(Train, WithDepthGrowsFromACheckpointAndActsOnTheRenderedDepth) {
+  ex::TrainCommandOptions plain = small_train("plain");
+  plain.train.epochs = 1;
+  ASSERT_EQ(ex::run_train(plain), 0);
+  ex::TrainCommandOptions t = small_train("depth");
+  t.train.epochs = 1;
+  t.model.use_depth = true;
+  t.init_dir = (fs::path(plain.out_dir) / "best").string();
+  ASSERT_EQ(ex::run_train(t), 0);
+  const auto ck = spacevla::tinyvla::load_checkpoint((fs::path(t.out_dir) / "best").string());
+  EXPECT_TRUE(ck.config.use_depth);
+  // collect's camera: fovy 45 degrees, square pixels.
+  EXPECT_NEAR(ck.config.tan_half_fov_y, std::tan(22.5 * M_PI / 180.0), 1e-3);
+  EXPECT_NEAR(ck.config.tan_half_fov_x, ck.config.tan_half_fov_y, 1e-3);
+  const auto s = ex::run_closed_loop(
+      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((fs::path(t.out_dir) / "best").string()); },
+      small_loop({7}, 10));
+  ASSERT_EQ(s.episodes.size(), 1u);
+  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
+  EXPECT_EQ(s.episodes[0].steps, 10);
+
+  const fs::path broken = fs::temp_directory_path() / ("spacevla_train_test_nodepth_" + std::to_string(::getpid()));
+  fs::remove_all(broken);
+  fs::copy(tiny_dataset(), broken, fs::copy_options::recursive);
+  for (const auto& e : fs::directory_iterator(broken))
+    if (e.path().filename().string().rfind("episode_0002", 0) == 0) fs::remove(e.path() / "frames" / "depth" / "0005.png");
+  fs::remove_all(t.out_dir);
+  t.data_dir = broken.string();
+  testing::internal::CaptureStderr();
+  EXPECT_EQ(ex::run_train(t), 2);
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_NE(err.find("depth/0005.png"), std::string::npos) << err;
+  EXPECT_NE(err.find("collect --depth"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(t.out_dir));
+  fs::remove_all(broken);
+  fs::remove_all(plain.out_dir);
 }
 
 TEST(Train, ABrokenDatasetIsNamedAndNothingIsWritten) {

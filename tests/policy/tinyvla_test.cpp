@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "spacevla/policy/action_tokenizer.hpp"
@@ -285,4 +286,98 @@ TEST(TinyVlaPolicy, TemporalEnsembleIsTheWeightedMeanOfOverlappingChunks) {
   // A gap in the steps (or another episode) starts afresh: no ensemble.
   const auto e5 = ensembled.predict(input_with(220, 5, "ep"));
   for (std::size_t d = 0; d < 6; ++d) EXPECT_NEAR(e5.action[d], c1[0][d], 1e-9);
+}
+
+namespace {
+Checkpoint with_depth(Checkpoint ck) {
+  ck.config.use_depth = true;
+  ck.config.tan_half_fov_x = 0.4142;
+  ck.config.tan_half_fov_y = 0.3;
+  ck.net = TinyVlaNet(ck.config);
+  return ck;
+}
+}  // namespace
+
+// A network without depth grown into one with it computes the same actions, whatever the depth says,
+// until training moves the new weights; and the grown one does read depth once they are non-zero.
+TEST(TinyVlaDepth, AGrownNetworkStartsAsItsCheckpoint) {
+  Checkpoint plain = small_checkpoint(5);
+  Checkpoint deep = with_depth(small_checkpoint(6));
+  grow_weights(plain.net, deep.net);
+  plain.net->eval();
+  deep.net->eval();
+  torch::manual_seed(9);
+  const auto images = torch::rand({2, 3, 32, 32});
+  const auto depth = 0.6 + torch::rand({2, 1, 32, 32});
+  const auto proprio = torch::randn({2, kProprioDims});
+  const auto words = torch::ones({2, 4}, torch::kInt64);
+  torch::NoGradGuard no_grad;
+  const auto a = plain.net->forward(images, proprio, words);
+  const auto b = deep.net->forward(images, depth, proprio, words);
+  EXPECT_LT((a - b).abs().max().item<float>(), 1e-5f);
+  // Without depth a depth network refuses.
+  EXPECT_THROW(deep.net->forward(images, proprio, words), std::invalid_argument);
+  // Once the depth weights move, depth changes the output.
+  for (auto& p : deep.net->named_parameters())
+    if (p.key() == "encoder.0.weight") p.value().narrow(1, 5, 1).fill_(0.05);
+  const auto c = deep.net->forward(images, depth, proprio, words);
+  const auto d = deep.net->forward(images, depth + 0.3, proprio, words);
+  EXPECT_GT((c - d).abs().max().item<float>(), 1e-4f);
+  // A network that does not fit is named.
+  Checkpoint wider = small_checkpoint(7);
+  wider.config.hidden = 16;
+  wider.net = TinyVlaNet(wider.config);
+  try {
+    grow_weights(plain.net, wider.net);
+    FAIL() << "grew into a narrower network";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("larger"), std::string::npos) << e.what();
+  }
+}
+
+// Each keypoint's 3D point is its ray times the depth: on a plane facing the camera at 1.2 m, z is
+// 1.2 m and x / z, y / z are the keypoint's image-normalised position times tan(half fov).
+TEST(TinyVlaDepth, KeypointPointsAreTheirRaysTimesTheDepth) {
+  Checkpoint deep = with_depth(small_checkpoint(8));
+  deep.net->eval();
+  torch::NoGradGuard no_grad;
+  const auto images = torch::rand({1, 3, 32, 32});
+  deep.net->forward(images, torch::full({1, 1, 32, 32}, 1.2), torch::zeros({1, kProprioDims}),
+                    torch::ones({1, 4}, torch::kInt64));
+  const auto xy = deep.net->last_keypoints();
+  const auto p = deep.net->last_points_cam();
+  ASSERT_EQ(p.size(1), deep.config.keypoints);
+  for (int k = 0; k < deep.config.keypoints; ++k) {
+    EXPECT_NEAR(p[0][k][2].item<float>(), 1.2f, 1e-5f) << k;
+    EXPECT_NEAR(p[0][k][0].item<float>(), xy[0][k][0].item<float>() * 0.4142f * 1.2f, 1e-5f) << k;
+    EXPECT_NEAR(p[0][k][1].item<float>(), xy[0][k][1].item<float>() * 0.3f * 1.2f, 1e-5f) << k;
+  }
+}
+
+TEST(TinyVlaDepth, CheckpointRoundTripsAndThePolicyWantsDepth) {
+  const fs::path dir = temp_dir("depth");
+  save_checkpoint(with_depth(small_checkpoint(4)), dir.string());
+  const Checkpoint back = load_checkpoint(dir.string());
+  EXPECT_TRUE(back.config.use_depth);
+  EXPECT_DOUBLE_EQ(back.config.tan_half_fov_x, 0.4142);
+  EXPECT_DOUBLE_EQ(back.config.tan_half_fov_y, 0.3);
+  TinyVlaPolicy p(dir.string(), {});
+  EXPECT_TRUE(p.wants_depth());
+  EXPECT_FALSE(TinyVlaPolicy(small_checkpoint(), {}).wants_depth());
+  auto in = input_with(10, 0, "e");
+  for (const cv::Mat1f& depth : {cv::Mat1f(), cv::Mat1f(4, 4, 1.0f)}) {
+    in.depth_m = depth;
+    try {
+      p.predict(in);
+      FAIL() << "accepted a bad depth " << depth.cols;
+    } catch (const policy::PolicyError& e) {
+      EXPECT_EQ(e.code(), policy::PolicyErrorCode::kInvalidArgument);
+      EXPECT_EQ(std::string(e.what()).rfind("depth", 0), 0u) << e.what();
+    }
+  }
+  // The frame's size with +inf where nothing was hit (the renderer's convention): an action.
+  in.depth_m = cv::Mat1f(in.rgb_marked.size(), 0.9f);
+  in.depth_m(0, 0) = std::numeric_limits<float>::infinity();
+  EXPECT_TRUE(policy::action_error(p.predict(in).action).empty());
+  fs::remove_all(dir);
 }

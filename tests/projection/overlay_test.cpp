@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <limits>
 #include <random>
 #include <unistd.h>
 
@@ -376,3 +377,38 @@ TEST(Preview, ObjectPixelsTakeTheObjectColourShaded) {
 
 }  // namespace
 }  // namespace spacevla::projection
+
+TEST(ImageIo, DepthPngIsMillimetresWithZeroForNoSurface) {
+  cv::Mat1f depth(3, 4, 1.0f);
+  depth(0, 0) = 0.8374f;                                    // rounds to 837 mm
+  depth(0, 1) = 0.8376f;                                    // 838 mm
+  depth(1, 0) = std::numeric_limits<float>::infinity();     // no surface
+  depth(1, 1) = std::numeric_limits<float>::quiet_NaN();
+  depth(1, 2) = -1.0f;
+  depth(1, 3) = 70.0f;                                      // past 65.534 m: would wrap
+  depth(2, 3) = 65.534f;                                    // the largest distance kept
+  const std::string path =
+      (std::filesystem::temp_directory_path() / ("spacevla_depth_" + std::to_string(::getpid()) + ".png")).string();
+  spacevla::projection::write_png_depth_mm(path, depth);
+  const cv::Mat raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(raw.type(), CV_16UC1);
+  EXPECT_EQ(raw.at<uint16_t>(0, 0), 837);
+  EXPECT_EQ(raw.at<uint16_t>(0, 1), 838);
+  for (int u = 0; u < 4; ++u) EXPECT_EQ(raw.at<uint16_t>(1, u), 0) << u;
+  EXPECT_EQ(raw.at<uint16_t>(2, 3), 65534);
+  const cv::Mat1f back = spacevla::projection::read_png_depth_m(path);
+  ASSERT_EQ(back.size(), depth.size());
+  EXPECT_FLOAT_EQ(back(0, 0), 0.837f);
+  EXPECT_FLOAT_EQ(back(2, 0), 1.0f);
+  EXPECT_EQ(back(1, 0), 0.0f);
+  // A colour PNG is no depth frame: named.
+  spacevla::projection::write_png_rgb(path, cv::Mat3b(2, 2, cv::Vec3b(1, 2, 3)));
+  try {
+    spacevla::projection::read_png_depth_m(path);
+    FAIL() << "read an RGB PNG as depth";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("16-bit"), std::string::npos) << e.what();
+  }
+  std::remove(path.c_str());
+}

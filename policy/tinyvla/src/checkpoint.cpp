@@ -10,11 +10,17 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 json config_to_json(const TinyVlaConfig& c) {
-  return {{"image_size", c.image_size}, {"channels", {c.channels1, c.channels2, c.channels3}},
+  json j = {{"image_size", c.image_size}, {"channels", {c.channels1, c.channels2, c.channels3}},
           {"keypoints", c.keypoints},   {"chunk", c.chunk},
           {"hidden", c.hidden},         {"mixture_components", c.mixture_components},
           {"word_dim", c.word_dim},     {"vocab_size", c.vocab_size},
           {"use_proprio", c.use_proprio},       {"keypoint_log_temperature", c.keypoint_log_temperature}};
+  // Only when on: the checkpoints made before depth existed keep their exact form.
+  if (c.use_depth) {
+    j["use_depth"] = true;
+    j["tan_half_fov"] = {c.tan_half_fov_x, c.tan_half_fov_y};
+  }
+  return j;
 }
 
 TinyVlaConfig config_from_json(const json& j) {
@@ -36,6 +42,11 @@ TinyVlaConfig config_from_json(const json& j) {
     c.vocab_size = j.at("vocab_size").get<int>();
     c.use_proprio = j.at("use_proprio").get<bool>();
     c.keypoint_log_temperature = j.value("keypoint_log_temperature", 0.0);
+    c.use_depth = j.value("use_depth", false);
+    if (c.use_depth) {
+      c.tan_half_fov_x = j.at("tan_half_fov").at(0).get<double>();
+      c.tan_half_fov_y = j.at("tan_half_fov").at(1).get<double>();
+    }
   } catch (const json::exception& e) {
     throw std::invalid_argument(std::string("config: ") + e.what());
   }
@@ -48,6 +59,32 @@ void copy_weights(const TinyVlaNet& from, TinyVlaNet& to) {
   for (auto& p : to->named_parameters()) p.value().copy_(params[p.key()]);
   auto buffers = from->named_buffers();
   for (auto& b : to->named_buffers()) b.value().copy_(buffers[b.key()]);
+}
+
+void grow_weights(const TinyVlaNet& from, TinyVlaNet& to) {
+  torch::NoGradGuard no_grad;
+  auto params = from->named_parameters();
+  auto buffers = from->named_buffers();
+  auto copy_into = [](const std::string& name, const torch::Tensor& src, torch::Tensor dst) {
+    if (src.sizes() == dst.sizes()) {
+      dst.copy_(src);
+      return;
+    }
+    if (src.dim() != dst.dim()) throw std::invalid_argument("--init: " + name + " has another rank");
+    torch::Tensor slice = dst;
+    for (int64_t d = 0; d < src.dim(); ++d) {
+      if (src.size(d) > dst.size(d)) throw std::invalid_argument("--init: " + name + " is larger in the checkpoint");
+      slice = slice.narrow(d, 0, src.size(d));
+    }
+    dst.zero_();
+    slice.copy_(src);
+  };
+  for (auto& p : to->named_parameters()) {
+    if (!params.contains(p.key())) throw std::invalid_argument("--init: the checkpoint has no " + p.key());
+    copy_into(p.key(), params[p.key()], p.value());
+  }
+  for (auto& b : to->named_buffers())
+    if (buffers.contains(b.key())) copy_into(b.key(), buffers[b.key()], b.value());
 }
 
 Checkpoint clone_checkpoint(const Checkpoint& checkpoint) {

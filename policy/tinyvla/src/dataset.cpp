@@ -13,6 +13,8 @@
 #include <sstream>
 #include <thread>
 
+#include "spacevla/projection/image_io.hpp"
+
 namespace spacevla::tinyvla {
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -104,7 +106,7 @@ struct EpisodeRef {
   bool train = true;
 };
 
-void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, EpisodeFrames* out,
+void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, bool depth, EpisodeFrames* out,
                   cv::Size* frame_size, std::mutex* size_mutex) {
   const fs::path dir = root / ref.directory;
   const fs::path samples_path = dir / "openvla_train.jsonl";
@@ -124,6 +126,14 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, E
   out->keypoint_targets.assign(samples.size(), no_keypoint_targets());
   std::vector<std::optional<projection::Camera>> cameras(samples.size());
   read_annotations(dir / "annotations.json", &out->keypoint_targets, &cameras);
+  if (cameras[0]) {
+    const auto& k = cameras[0]->intrinsics;
+    out->tan_half_fov_x = k.width / (2.0 * k.fx);
+    out->tan_half_fov_y = k.height / (2.0 * k.fy);
+  } else if (depth) {
+    throw DatasetError((dir / "annotations.json").string() + ": needed with depth (the camera's field of view)");
+  }
+  if (depth) out->depth.resize(samples.size());
   cv::Mat3b small;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const std::string where = samples_path.string() + ":" + std::to_string(i + 1);
@@ -152,6 +162,23 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, E
     cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
     downsample_frame(rgb, image_size, &small);
     out->images[i] = small.clone();
+    if (depth) {
+      // frames/marked/NNNN.png -> frames/depth/NNNN.png
+      const fs::path depth_path = image.parent_path().parent_path() / "depth" / image.filename();
+      cv::Mat1f depth_m;
+      try {
+        depth_m = projection::read_png_depth_m(depth_path.string());
+      } catch (const std::exception& e) {
+        throw DatasetError(std::string(e.what()) + " (train --depth needs a dataset from collect --depth)");
+      }
+      if (depth_m.size() != bgr.size())
+        throw DatasetError(depth_path.string() + ": " + std::to_string(depth_m.cols) + "x" + std::to_string(depth_m.rows) +
+                           ", its colour frame is " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows));
+      for (int r = 0; r < depth_m.rows; ++r)  // the file's 0 is "no surface"
+        for (float* d = depth_m.ptr<float>(r); d != depth_m.ptr<float>(r) + depth_m.cols; ++d)
+          if (*d <= 0.0f) *d = kFarDepthM;
+      downsample_depth(depth_m, image_size, &out->depth[i]);
+    }
     const json& t = trajectory[i];
     const std::string twhere = trajectory_path.string() + ":" + std::to_string(i + 1);
     if (!t.contains("step") || t["step"].get<std::size_t>() != i)
@@ -177,7 +204,7 @@ std::size_t LoadedDataset::frames(bool train) const {
 }
 
 LoadedDataset load_dataset(const std::string& root_str, int image_size, int threads,
-                           const std::function<void(int, int)>& progress) {
+                           const std::function<void(int, int)>& progress, bool depth) {
   const fs::path root(root_str);
   if (!fs::is_directory(root)) throw DatasetError(root_str + ": not a directory");
   const fs::path manifest_path = root / "dataset.json";
@@ -219,7 +246,7 @@ LoadedDataset load_dataset(const std::string& root_str, int image_size, int thre
         if (!error.empty()) return;
       }
       try {
-        load_episode(root, refs[i], image_size, &data.episodes[i], &frame_size, &size_mutex);
+        load_episode(root, refs[i], image_size, depth, &data.episodes[i], &frame_size, &size_mutex);
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(error_mutex);
         if (error.empty()) error = e.what();
@@ -237,6 +264,18 @@ LoadedDataset load_dataset(const std::string& root_str, int image_size, int thre
   for (auto& t : pool) t.join();
   if (!error.empty()) throw DatasetError(error);
   if (data.frames(true) == 0) throw DatasetError(manifest_path.string() + ": no episode in the train split");
+  data.depth = depth;
+  for (const auto& e : data.episodes) {
+    if (e.tan_half_fov_x <= 0) continue;
+    if (data.tan_half_fov_x <= 0) {
+      data.tan_half_fov_x = e.tan_half_fov_x;
+      data.tan_half_fov_y = e.tan_half_fov_y;
+    } else if (depth && (std::abs(e.tan_half_fov_x - data.tan_half_fov_x) > 1e-6 ||
+                         std::abs(e.tan_half_fov_y - data.tan_half_fov_y) > 1e-6)) {
+      throw DatasetError((root / e.name / "annotations.json").string() +
+                         ": another field of view than the first episode's; a depth model assumes one camera");
+    }
+  }
   return data;
 }
 

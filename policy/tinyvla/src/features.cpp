@@ -19,6 +19,23 @@ void downsample_frame(const cv::Mat3b& rgb, int image_size, cv::Mat3b* out) {
   cv::resize(rgb, *out, cv::Size(image_size, image_size), 0, 0, cv::INTER_AREA);
 }
 
+void downsample_depth(const cv::Mat1f& depth_m, int image_size, DepthMm* out) {
+  if (depth_m.empty()) throw std::invalid_argument("tinyvla: empty depth frame");
+  cv::Mat1f filled(depth_m.size());
+  for (int r = 0; r < depth_m.rows; ++r) {
+    const float* in = depth_m.ptr<float>(r);
+    float* o = filled.ptr<float>(r);
+    for (int c = 0; c < depth_m.cols; ++c) o[c] = (in[c] > 0.0f && in[c] < kFarDepthM) ? in[c] : kFarDepthM;
+  }
+  cv::Mat1f small;
+  if (filled.cols == image_size && filled.rows == image_size) {
+    small = filled;
+  } else {
+    cv::resize(filled, small, cv::Size(image_size, image_size), 0, 0, cv::INTER_AREA);
+  }
+  small.convertTo(*out, CV_16U, 1000.0);  // rounds and saturates
+}
+
 Proprio proprio_features(const Eigen::Isometry3d& T_world_tcp, double gripper_opening, policy::TaskStage stage) {
   const Eigen::Vector3d p = T_world_tcp.translation();
   const Eigen::Matrix3d R = T_world_tcp.linear();

@@ -21,8 +21,10 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
     throw std::invalid_argument("tinyvla: image_size " + std::to_string(c.image_size) + " must be >= 32 and a multiple of 4");
   if (c.chunk < 1 || c.keypoints < 1 || c.vocab_size < 2 || c.mixture_components < 1)
     throw std::invalid_argument("tinyvla: chunk, keypoints, mixture_components must be >= 1 and vocab_size >= 2");
+  if (c.use_depth && !(c.tan_half_fov_x > 0 && c.tan_half_fov_y > 0 && c.tan_half_fov_x < 10 && c.tan_half_fov_y < 10))
+    throw std::invalid_argument("tinyvla: use_depth needs the camera's tan_half_fov_x / _y in (0, 10)");
   nn::Sequential enc;
-  enc = conv_block(enc, 5, c.channels1, 5, 2);            // S/2
+  enc = conv_block(enc, c.use_depth ? 6 : 5, c.channels1, 5, 2);            // S/2
   enc = conv_block(enc, c.channels1, c.channels2, 3, 2);  // S/4
   enc = conv_block(enc, c.channels2, c.channels2, 3, 1);
   enc = conv_block(enc, c.channels2, c.channels3, 3, 1);
@@ -33,7 +35,9 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   words_ = register_module("words", nn::Embedding(nn::EmbeddingOptions(c.vocab_size, c.word_dim).padding_idx(0)));
   const int proprio_features = c.use_proprio ? 64 : 0;
   if (c.use_proprio) proprio_fc_ = register_module("proprio_fc", nn::Linear(kProprioDims, proprio_features));
-  fc1_ = register_module("fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim, c.hidden));
+  const int point_features = c.use_depth ? 3 * c.keypoints : 0;
+  fc1_ = register_module(
+      "fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim + point_features, c.hidden));
   fc2_ = register_module("fc2", nn::Linear(c.hidden, c.hidden));
   to_mixture_ = register_module("to_mixture", nn::Linear(c.hidden, c.chunk * kActionDims * c.mixture_components * 3));
   // Components start at tanh(-1 .. 1) x kMeanRange: spread, so they do not all learn the same mode.
@@ -44,17 +48,40 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
                                                     lin.view({-1, 1}).expand({c.image_size, c.image_size})})
                                           .unsqueeze(0)
                                           .contiguous());
+  if (c.use_depth) {
+    // Pixel centres in image-normalised units (keypoint_xy_of_pixel) times tan(half fov): with the
+    // principal point at the image centre, x_cam / z = that, exactly, at any input size.
+    const auto centres = keypoint_cell_centres(c.image_size);
+    const int64_t S = c.image_size;
+    rays_ = register_buffer("rays", torch::stack({(centres * c.tan_half_fov_x).view({1, -1}).expand({S, S}),
+                                                  (centres * c.tan_half_fov_y).view({-1, 1}).expand({S, S})})
+                                        .unsqueeze(0)
+                                        .contiguous());
+  }
 }
 
-torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::Tensor& proprio,
-                                      const torch::Tensor& words, torch::Tensor* keypoint_log_maps) {
+torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::Tensor& depth_m,
+                                      const torch::Tensor& proprio, const torch::Tensor& words,
+                                      torch::Tensor* keypoint_log_maps) {
+  // Depth enters the convolutions standardised around the tabletop's range (~0.6 .. 1.4 m away) and
+  // the MLP as points scaled to ~unit range: kDepthCentreM +- kDepthScaleM.
+  constexpr double kDepthCentreM = 1.0, kDepthScaleM = 0.25;
   // Mixture means live on [-kMeanRange, kMeanRange] so the outermost bins (saturated actions: the
   // expert's full steps are exactly q01 / q99) are reached with finite activations.
   constexpr double kMeanRange = 1.1;
   // Widths in normalised action units: from a third of a bin (2 / 255) up; ~9 bins at initialisation.
   constexpr double kMinSigma = 0.0026, kSigmaScale = 0.1;
   const int64_t B = images.size(0);
-  auto x = torch::cat({images, coords_.expand({B, 2, config_.image_size, config_.image_size})}, 1);
+  const int64_t S = config_.image_size;
+  std::vector<torch::Tensor> inputs{images, coords_.expand({B, 2, S, S})};
+  if (config_.use_depth) {
+    if (!depth_m.defined() || depth_m.dim() != 4 || depth_m.size(0) != B || depth_m.size(1) != 1 ||
+        depth_m.size(2) != S || depth_m.size(3) != S)
+      throw std::invalid_argument("tinyvla: this network takes depth, (B, 1, " + std::to_string(S) + ", " +
+                                  std::to_string(S) + ") metres");
+    inputs.push_back(((depth_m - kDepthCentreM) / kDepthScaleM).clamp(-4.0, 8.0));
+  }
+  auto x = torch::cat(inputs, 1);
   auto features = encoder_->forward(x);  // (B, C, H, W)
   const int64_t H = features.size(2), W = features.size(3);
   auto maps = keypoint_conv_->forward(features) * torch::exp(softmax_log_temperature_);
@@ -71,6 +98,15 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
   auto text = (words_->forward(words) * mask).sum(1) / mask.sum(1).clamp_min(1.0);
   std::vector<torch::Tensor> parts{kx, ky, pooled, text};
   if (config_.use_proprio) parts.push_back(torch::relu(proprio_fc_->forward(proprio)));
+  if (config_.use_depth) {
+    // Point map (camera frame, metres) pooled to the feature cells; each keypoint's attention-weighted point.
+    auto points = torch::cat({rays_.expand({B, 2, S, S}) * depth_m, depth_m}, 1);             // (B, 3, S, S)
+    auto cells = torch::avg_pool2d(points, {S / H, S / W}).view({B, 3, H * W});              // (B, 3, HW)
+    auto p3 = torch::bmm(attention.view({B, config_.keypoints, H * W}), cells.transpose(1, 2));  // (B, K, 3)
+    points_cam_ = p3.detach();
+    const auto centre = torch::tensor({0.0f, 0.0f, static_cast<float>(kDepthCentreM)}).view({1, 1, 3});
+    parts.push_back(((p3 - centre) / kDepthScaleM).flatten(1));
+  }
   auto h = torch::relu(fc1_->forward(torch::cat(parts, 1)));
   h = torch::relu(fc2_->forward(h));
   const int64_t slots = config_.chunk * kActionDims, M = config_.mixture_components;

@@ -22,4 +22,15 @@ void put_image(const cv::Mat3b& image, int64_t b, torch::Tensor& batch_u8, int d
   }
 }
 
+void put_depth(const DepthMm& depth, int64_t b, torch::Tensor& batch_m, int dx, int dy) {
+  const int S = depth.rows;
+  if (depth.cols != S || batch_m.size(1) != 1 || batch_m.size(2) != S || batch_m.size(3) != S)
+    throw std::invalid_argument("tinyvla: depth size does not match the batch");
+  float* dst = batch_m.data_ptr<float>() + b * S * S;
+  for (int y = 0; y < S; ++y) {
+    const uint16_t* row = depth.ptr<uint16_t>(std::clamp(y - dy, 0, S - 1));
+    for (int x = 0; x < S; ++x) dst[y * S + x] = 1e-3f * float(row[std::clamp(x - dx, 0, S - 1)]);
+  }
+}
+
 }  // namespace spacevla::tinyvla

@@ -19,6 +19,7 @@ TinyVlaPolicy::TinyVlaPolicy(Checkpoint checkpoint, TinyVlaPolicyOptions options
   checkpoint_.net->eval();
   const int S = checkpoint_.config.image_size;
   image_u8_ = torch::empty({1, 3, S, S}, torch::kUInt8);
+  if (checkpoint_.config.use_depth) depth_ = torch::empty({1, 1, S, S}, torch::kFloat);
 }
 
 policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, policy::Clock::time_point deadline) {
@@ -30,6 +31,16 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
   if (checkpoint_.config.use_proprio && !input.robot)
     throw PolicyError(PolicyErrorCode::kInvalidArgument,
                       "robot: missing; this tinyvla model takes the measured TCP pose and gripper opening");
+  if (checkpoint_.config.use_depth) {
+    if (input.depth_m.empty())
+      throw PolicyError(PolicyErrorCode::kInvalidArgument,
+                        "depth: missing; this tinyvla model takes the depth frame with the image");
+    if (input.depth_m.size() != input.rgb_marked.size())
+      throw PolicyError(PolicyErrorCode::kInvalidArgument,
+                        "depth: " + std::to_string(input.depth_m.cols) + "x" + std::to_string(input.depth_m.rows) +
+                            ", the image is " + std::to_string(input.rgb_marked.cols) + "x" +
+                            std::to_string(input.rgb_marked.rows));
+  }
   const auto t0 = policy::Clock::now();
   std::lock_guard<std::mutex> lock(mutex_);
   if (policy::Clock::now() > deadline)
@@ -37,6 +48,10 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
   const TinyVlaConfig& cfg = checkpoint_.config;
   downsample_frame(input.rgb_marked, cfg.image_size, &small_);
   put_image(small_, 0, image_u8_);
+  if (cfg.use_depth) {
+    downsample_depth(input.depth_m, cfg.image_size, &small_depth_);
+    put_depth(small_depth_, 0, depth_);
+  }
   Proprio raw{};
   if (input.robot) raw = proprio_features(input.robot->T_world_tcp, input.robot->gripper_opening, input.stage);
   const Proprio p = checkpoint_.proprio.apply(raw);
@@ -48,7 +63,7 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
     auto word_t = torch::from_blob(const_cast<int64_t*>(words.data()), {1, static_cast<int64_t>(words.size())},
                                    torch::kInt64)
                       .clone();
-    chunk_n = decode_expectation(checkpoint_.net->forward(to_float_image(image_u8_), proprio, word_t))[0];
+    chunk_n = decode_expectation(checkpoint_.net->forward(to_float_image(image_u8_), depth_, proprio, word_t))[0];
   }
   std::vector<policy::Action> chunk(static_cast<std::size_t>(cfg.chunk));
   auto acc = chunk_n.accessor<float, 2>();

@@ -37,6 +37,12 @@ Trainer::Trainer(TinyVlaConfig config, LoadedDataset data, uint64_t seed)
     proprio_.std[i] = static_cast<float>(std::sqrt(std::max(0.0, sum2[i] / double(std::max<std::size_t>(n, 1)) - mean * mean)));
   }
   config_.vocab_size = vocab_.size();
+  if (config_.use_depth) {
+    if (!data_.depth)
+      throw std::invalid_argument("tinyvla: a depth network needs a dataset loaded with depth (collect --depth)");
+    config_.tan_half_fov_x = data_.tan_half_fov_x;
+    config_.tan_half_fov_y = data_.tan_half_fov_y;
+  }
   normalizer_ = std::make_unique<policy::ActionNormalizer>(data_.statistics.at(data_.unnorm_key).action);
   net_ = TinyVlaNet(config_);
   rebuild_index();
@@ -63,16 +69,20 @@ void Trainer::add_episode(EpisodeFrames episode) {
   if (episode.images.empty()) return;
   if (episode.keypoint_targets.size() != episode.images.size())
     episode.keypoint_targets.assign(episode.images.size(), no_keypoint_targets());
+  if (config_.use_depth && episode.depth.size() != episode.images.size())
+    throw std::invalid_argument("tinyvla: an added episode without one depth frame per image, for a depth network");
   episode.train = true;
   data_.episodes.push_back(std::move(episode));
   rebuild_index();
 }
 
 void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8,
-                         torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets, torch::Tensor& marks) {
+                         torch::Tensor& depth, torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets,
+                         torch::Tensor& marks) {
   const int64_t B = static_cast<int64_t>(batch.size());
   const int S = config_.image_size, K = config_.chunk;
   images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
+  depth = config_.use_depth ? torch::empty({B, 1, S, S}, torch::kFloat) : torch::Tensor();
   proprio = torch::empty({B, kProprioDims}, torch::kFloat);
   words = torch::empty({B, static_cast<int64_t>(InstructionVocab::kMaxWords)}, torch::kInt64);
   targets = torch::empty({B, K, kActionDims}, torch::kFloat);
@@ -91,6 +101,7 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::T
       dy = s(rng_);
     }
     put_image(ep.images[static_cast<std::size_t>(t)], b, images_u8, dx, dy);
+    if (config_.use_depth) put_depth(ep.depth[static_cast<std::size_t>(t)], b, depth, dx, dy);
     // The targets move with the image: put_image moves content by (+dx, +dy) pixels of S.
     const KeypointTargets m =
         ep.keypoint_targets.empty() ? no_keypoint_targets() : ep.keypoint_targets[static_cast<std::size_t>(t)];
@@ -172,8 +183,8 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
       std::vector<Index> batch(order.begin() + static_cast<long>(i),
                                order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
-      torch::Tensor images_u8, proprio, words, targets, marks;
-      fill_batch(batch, true, images_u8, proprio, words, targets, marks);
+      torch::Tensor images_u8, depth, proprio, words, targets, marks;
+      fill_batch(batch, true, images_u8, depth, proprio, words, targets, marks);
       auto images = to_float_image(images_u8);
       const int64_t B = images.size(0);
       std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
@@ -185,7 +196,7 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
       auto bi = torch::from_blob(bias.data(), {B, 1, 1, 1}).clone();
       images = ((images - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
       torch::Tensor log_maps;
-      auto action_loss = loss_of(net_->forward(images, proprio, words, &log_maps), targets, options.sigma_bins);
+      auto action_loss = loss_of(net_->forward(images, depth, proprio, words, &log_maps), targets, options.sigma_bins);
       auto loss = action_loss;
       if (options.keypoint_weight > 0) {
         auto kl = mark_heatmap_loss(log_maps, marks);
@@ -268,9 +279,9 @@ EpochRecord Trainer::validate() {
       if (items[j].kind == kPlain) plain.push_back(static_cast<int64_t>(batch.size()));
       batch.push_back(items[j].index);
     }
-    torch::Tensor images_u8, proprio, words, targets, marks;
-    fill_batch(batch, false, images_u8, proprio, words, targets, marks);
-    auto logits = net_->forward(to_float_image(images_u8), proprio, words);
+    torch::Tensor images_u8, depth, proprio, words, targets, marks;
+    fill_batch(batch, false, images_u8, depth, proprio, words, targets, marks);
+    auto logits = net_->forward(to_float_image(images_u8), depth, proprio, words);
     const torch::Tensor keypoints_xy = net_->last_keypoints();
     const torch::Tensor decoded = decode_expectation(logits);  // (b, K, 7) normalised
     auto pa = decoded.accessor<float, 3>();
@@ -315,9 +326,20 @@ EpochRecord Trainer::validate() {
 
 void Trainer::load_weights(const Checkpoint& ck) {
   const auto mine = config_to_json(config_), theirs = config_to_json(ck.config);
-  if (mine != theirs)
-    throw std::invalid_argument("--init: the checkpoint's network " + theirs.dump() + " differs from this one " + mine.dump());
-  copy_weights(ck.net, net_);
+  if (mine == theirs) {
+    copy_weights(ck.net, net_);
+    return;
+  }
+  // A network without depth grows into this one with it: the new input channel and the 3D keypoints'
+  // columns start at zero, so training starts from exactly the checkpoint's function.
+  auto without_depth = mine;
+  without_depth.erase("use_depth");
+  without_depth.erase("tan_half_fov");
+  if (config_.use_depth && !ck.config.use_depth && without_depth == theirs) {
+    grow_weights(ck.net, net_);
+    return;
+  }
+  throw std::invalid_argument("--init: the checkpoint's network " + theirs.dump() + " differs from this one " + mine.dump());
 }
 
 Checkpoint Trainer::checkpoint() const {

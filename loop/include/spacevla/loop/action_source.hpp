@@ -62,7 +62,8 @@ class ExpertSource final : public ActionSource {
 };
 
 struct PolicySourceOptions {
-  bool send_depth = false;        // the observation's depth (when rendered) goes with the input
+  bool send_depth = false;        // the observation's depth (when rendered) goes with the input; always
+                                  // when the policy wants_depth()
   bool send_robot_state = true;   // the measured tcp pose, gripper opening and joints
   std::string unnorm_key;         // PolicyInput::unnorm_key (empty: the policy's default)
 };

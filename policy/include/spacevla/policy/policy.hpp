@@ -56,6 +56,9 @@ class Policy {
   // The unnorm_keys this policy can un-normalise with. Empty: it does not know (a remote model
   // decides), so callers do not check.
   virtual std::vector<std::string> unnorm_keys() const { return {}; }
+  // Whether predict() needs PolicyInput::depth_m (a model trained with depth): the episode runner's
+  // PolicySource then sends it whatever its options say.
+  virtual bool wants_depth() const { return false; }
 };
 
 // Makes a backend's output safe to hand on: gripper values within half an OpenVLA bin (1/255) outside

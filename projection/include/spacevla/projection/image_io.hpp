@@ -23,6 +23,14 @@ cv::Size png_size(const std::string& bytes);
 cv::Mat3b decode_png_rgb(const std::string& bytes);
 cv::Mat3b read_png_rgb(const std::string& path);  // any format imread knows, as RGB
 
+// Depth frames on disk: 16-bit grey PNG in millimetres along the optical axis (the TUM RGB-D habit,
+// at 1 mm per count instead of 0.2), 0 = no surface / unknown. Writing rounds to the millimetre;
+// +inf, NaN, <= 0 and anything past 65.534 m are stored as 0. Reading returns metres with 0 where the
+// file holds 0 (PolicyInput::depth_m's convention); a file that is not a 16-bit single-channel PNG is
+// a std::runtime_error naming the path.
+void write_png_depth_mm(const std::string& path, const cv::Mat1f& depth_m);
+cv::Mat1f read_png_depth_m(const std::string& path);
+
 // A grid of equally sized RGB tiles, `columns` wide, with a `gap_px` dark border.
 cv::Mat3b contact_sheet(const std::vector<cv::Mat3b>& tiles, int columns, int gap_px = 4);
 

@@ -37,6 +37,10 @@ Checkpoint load_checkpoint(const std::string& dir);
 Checkpoint clone_checkpoint(const Checkpoint& checkpoint);
 // Copies `from`'s parameters and buffers into `to` (the same config).
 void copy_weights(const TinyVlaNet& from, TinyVlaNet& to);
+// Copies a smaller network's weights into the leading slice of each of `to`'s (the rest zeroed): a
+// network without depth into one with it (model.hpp). std::invalid_argument naming the tensor that
+// does not fit.
+void grow_weights(const TinyVlaNet& from, TinyVlaNet& to);
 
 nlohmann::json config_to_json(const TinyVlaConfig& c);
 TinyVlaConfig config_from_json(const nlohmann::json& j);

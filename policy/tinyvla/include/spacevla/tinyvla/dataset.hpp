@@ -6,7 +6,8 @@
 // Read: dataset.json (name, episodes: directory, split), dataset_statistics.json (the action statistics
 // under the dataset's name = unnorm_key), and per episode openvla_train.jsonl (image, instruction, action
 // per step), trajectory.jsonl (T_world_tcp, gripper_opening, stage of the same steps) and, when present,
-// annotations.json (each frame's camera and mark centres: the keypoint loss's targets). Anything
+// annotations.json (each frame's camera and mark centres: the keypoint loss's targets) and, asked
+// for, frames/depth/NNNN.png beside each frames/marked/NNNN.png. Anything
 // missing or inconsistent is a DatasetError naming the file (and line); nothing is written.
 //
 // DAgger rounds append episodes (add_episode) whose labels are the expert's actions at the states the
@@ -41,6 +42,8 @@ struct EpisodeFrames {
   std::vector<policy::Action> labels;  // the action to take from that step's state
   std::vector<policy::TaskStage> stages;
   std::vector<KeypointTargets> keypoint_targets;  // per step; NaN where the dataset has no annotations
+  std::vector<DepthMm> depth;          // loaded with depth: image_size², one per image (features.hpp)
+  double tan_half_fov_x = 0, tan_half_fov_y = 0;  // of the first frame's camera (annotations.json); 0 unknown
 };
 
 struct LoadedDataset {
@@ -49,12 +52,16 @@ struct LoadedDataset {
   policy::DatasetStatistics statistics;         // dataset_statistics.json
   std::string statistics_json;                  // its text (stored with the weights)
   std::vector<EpisodeFrames> episodes;
+  bool depth = false;                           // every episode's depth frames are loaded
+  double tan_half_fov_x = 0, tan_half_fov_y = 0;  // the recording camera's, the same in every episode
   std::size_t frames(bool train) const;
 };
 
 // Reads `root`. image_size: the side frames are downsampled to. `progress(done, total)` after each
-// episode (may be empty). threads: PNG decoding in parallel.
+// episode (may be empty). threads: PNG decoding in parallel. depth: also each step's frames/depth/
+// PNG (collect --depth; a DatasetError naming the file where one is missing) and the camera's field
+// of view from annotations.json (required then, and the same in every episode).
 LoadedDataset load_dataset(const std::string& root, int image_size, int threads,
-                           const std::function<void(int, int)>& progress = {});
+                           const std::function<void(int, int)>& progress = {}, bool depth = false);
 
 }  // namespace spacevla::tinyvla

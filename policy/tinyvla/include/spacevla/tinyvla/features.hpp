@@ -3,7 +3,10 @@
 //     few-pixel mark as a fainter blob instead of dropping it, which nearest or bilinear sampling can;
 //   * proprioception, kProprioDims floats: p_world_tcp (m, 3), the x and y columns of R_world_tcp (6),
 //     gripper opening [0 closed, 1 open], task stage (0 PRE_GRASP, 1 POST_GRASP); standardised with the
-//     training split's mean / std (ProprioNormalizer, stored with the weights).
+//     training split's mean / std (ProprioNormalizer, stored with the weights);
+//   * depth (models with use_depth): metres along the optical axis, area-averaged to image_size² and
+//     kept as uint16 millimetres; pixels with no surface (+inf, NaN, <= 0) count as kFarDepthM, so
+//     averaging never mixes "unknown" in as 0.
 #pragma once
 
 #include <Eigen/Geometry>
@@ -39,6 +42,11 @@ void set_tcp(KeypointTargets* targets, const projection::Camera& camera, const E
 
 // `rgb` (any size) -> `out` image_size x image_size RGB8. Reuses out's buffer.
 void downsample_frame(const cv::Mat3b& rgb, int image_size, cv::Mat3b* out);
+
+inline constexpr float kFarDepthM = 3.0f;  // past the tabletop scene's far wall: "no surface"
+using DepthMm = cv::Mat_<uint16_t>;
+// `depth_m` (any size, metres) -> `out` image_size² millimetres (see above). Reuses out's buffer.
+void downsample_depth(const cv::Mat1f& depth_m, int image_size, DepthMm* out);
 
 Proprio proprio_features(const Eigen::Isometry3d& T_world_tcp, double gripper_opening, policy::TaskStage stage);
 

@@ -26,6 +26,13 @@
 //   * Keypoints 0 and 1 may be supervised (trainer.hpp: keypoint_weight) to sit on the green (grasp)
 //     and blue (place) marks: the network is told where the intent is instead of having to find a
 //     3-pixel mark through the action loss alone.
+//   * With use_depth, a sixth input channel carries the depth, and every keypoint also reads out a 3D
+//     point: the attention-weighted mean of the frame's point map (each pixel's ray times its depth, in
+//     the camera frame, from the training data's field of view), pooled to the feature cells. Why: from
+//     one static camera a mark's pixel fixes a ray, not a point; at 128² the grasp mark's keypoint is
+//     0.5 cm off across the ray and its depth along it is guessed from appearance, which is where the
+//     policy's last centimetre went (docs/DESIGN.md §3). With the point, "TCP minus target" is linear in
+//     the features (the camera-to-world map of a static camera is one rigid transform).
 #pragma once
 
 #include <torch/torch.h>
@@ -52,6 +59,11 @@ struct TinyVlaConfig {
   // of a fresh network are nearly flat over the 32 x 32 cells, every keypoint sits at the image centre
   // and the image pathway learns slowly; a larger scale starts the keypoints peaked.
   double keypoint_log_temperature = 0.0;
+  // Depth input (features.hpp) and the 3D keypoints (above). The rays of the point map come from the
+  // camera the data was recorded with: tan of half the horizontal / vertical field of view
+  // (width / (2 fx), height / (2 fy)); a policy so trained assumes that camera at run time.
+  bool use_depth = false;
+  double tan_half_fov_x = 0, tan_half_fov_y = 0;
 };
 
 class TinyVlaNetImpl : public torch::nn::Module {
@@ -63,11 +75,21 @@ class TinyVlaNetImpl : public torch::nn::Module {
   // bins. `keypoint_log_maps`, when given, receives each keypoint's log-softmax over the feature cells
   // (B, keypoints, H, W), with its gradient (the trainer's keypoint loss).
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& proprio, const torch::Tensor& words,
-                        torch::Tensor* keypoint_log_maps = nullptr);
+                        torch::Tensor* keypoint_log_maps = nullptr) {
+    return forward(images, torch::Tensor(), proprio, words, keypoint_log_maps);
+  }
+  // The same with depth_m, float (B, 1, S, S) metres along the optical axis (features.hpp: no surface
+  // already kFarDepthM), which a use_depth network requires (std::invalid_argument without it) and
+  // any other ignores.
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& depth_m, const torch::Tensor& proprio,
+                        const torch::Tensor& words, torch::Tensor* keypoint_log_maps = nullptr);
 
   // The spatial-softmax keypoints of the last forward(), detached: (B, keypoints, 2) in image-normalised
   // coordinates (keypoint_xy_of_pixel), for pictures of what the network attends to.
   const torch::Tensor& last_keypoints() const { return keypoints_xy_; }
+  // use_depth: each keypoint's 3D point of the last forward(), detached: (B, keypoints, 3), metres in
+  // the camera frame (x right, y down, z along the optical axis).
+  const torch::Tensor& last_points_cam() const { return points_cam_; }
   const TinyVlaConfig& config() const { return config_; }
 
  private:
@@ -79,7 +101,9 @@ class TinyVlaNetImpl : public torch::nn::Module {
   torch::nn::Linear proprio_fc_{nullptr}, fc1_{nullptr}, fc2_{nullptr}, to_mixture_{nullptr};
   torch::Tensor mean_offsets_;               // (mixture_components,): spreads the components' initial means
   torch::Tensor coords_;                     // (1, 2, S, S) CoordConv channels
+  torch::Tensor rays_;                       // use_depth: (1, 2, S, S) x / z and y / z of each pixel's ray
   torch::Tensor keypoints_xy_;
+  torch::Tensor points_cam_;
 };
 TORCH_MODULE(TinyVlaNet);
 

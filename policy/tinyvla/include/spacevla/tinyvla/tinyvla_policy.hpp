@@ -41,6 +41,7 @@ class TinyVlaPolicy : public policy::Policy {
   using policy::Policy::predict;
   std::string name() const override { return "tinyvla"; }
   std::vector<std::string> unnorm_keys() const override { return {checkpoint_.unnorm_key}; }
+  bool wants_depth() const override { return checkpoint_.config.use_depth; }
   const Checkpoint& checkpoint() const { return checkpoint_; }
 
  private:
@@ -58,6 +59,8 @@ class TinyVlaPolicy : public policy::Policy {
   std::deque<Past> past_;
   cv::Mat3b small_;
   torch::Tensor image_u8_;
+  DepthMm small_depth_;
+  torch::Tensor depth_;  // (1, 1, S, S) metres; undefined for a network without depth
 };
 
 }  // namespace spacevla::tinyvla

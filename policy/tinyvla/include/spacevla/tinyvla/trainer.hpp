@@ -83,7 +83,8 @@ torch::Tensor mark_heatmap_loss(const torch::Tensor& log_maps, const torch::Tens
 class Trainer {
  public:
   // Takes the dataset (moved in). The vocabulary and the proprioception normaliser come from its train
-  // split; `config.vocab_size` is set from the vocabulary.
+  // split; `config.vocab_size` is set from the vocabulary, and with use_depth the field of view from
+  // the data (which must have been loaded with depth: std::invalid_argument otherwise).
   Trainer(TinyVlaConfig config, LoadedDataset data, uint64_t seed);
 
   // Trains; calls `on_epoch` after each epoch's validation (it may run a closed-loop evaluation and
@@ -92,7 +93,7 @@ class Trainer {
              const std::function<void(const TrainProgress&)>& on_progress = {});
 
   // Adds an episode (e.g. DAgger: the states the policy visited, labelled by the expert) to the train
-  // split; its images must be image_size² already.
+  // split; its images (and, for a depth network, its depth frames) must be image_size² already.
   void add_episode(EpisodeFrames episode);
   void set_round(int round) { round_ = round; }
 
@@ -114,8 +115,9 @@ class Trainer {
     int step;
   };
   void rebuild_index();
-  void fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8, torch::Tensor& proprio,
-                  torch::Tensor& words, torch::Tensor& targets, torch::Tensor& marks);
+  // depth: undefined unless the network takes it.
+  void fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8, torch::Tensor& depth,
+                  torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets, torch::Tensor& marks);
   torch::Tensor loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
 
 
