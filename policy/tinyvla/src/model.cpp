@@ -99,9 +99,13 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
   std::vector<torch::Tensor> parts{kx, ky, pooled, text};
   if (config_.use_proprio) parts.push_back(torch::relu(proprio_fc_->forward(proprio)));
   if (config_.use_depth) {
-    // Point map (camera frame, metres) pooled to the feature cells; each keypoint's attention-weighted point.
-    auto points = torch::cat({rays_.expand({B, 2, S, S}) * depth_m, depth_m}, 1);             // (B, 3, S, S)
-    auto cells = torch::avg_pool2d(points, {S / H, S / W}).view({B, 3, H * W});              // (B, 3, HW)
+    // Each feature cell's point: its centre ray times its nearest depth. The nearest, not the mean:
+    // a cell on a mug's handle or a pan's rim also covers the table behind it, and a mean would put
+    // the point between the two; the foreground is what the mark and the fingers are drawn on.
+    const std::vector<int64_t> cell{S / H, S / W};
+    auto cell_depth = -torch::max_pool2d(-depth_m, cell);                                      // (B, 1, H, W)
+    auto cell_rays = torch::avg_pool2d(rays_, cell).expand({B, 2, H, W});
+    auto cells = torch::cat({cell_rays * cell_depth, cell_depth}, 1).view({B, 3, H * W});      // (B, 3, HW)
     auto p3 = torch::bmm(attention.view({B, config_.keypoints, H * W}), cells.transpose(1, 2));  // (B, K, 3)
     points_cam_ = p3.detach();
     const auto centre = torch::tensor({0.0f, 0.0f, static_cast<float>(kDepthCentreM)}).view({1, 1, 3});

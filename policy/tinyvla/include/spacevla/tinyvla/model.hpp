@@ -27,8 +27,8 @@
 //     and blue (place) marks: the network is told where the intent is instead of having to find a
 //     3-pixel mark through the action loss alone.
 //   * With use_depth, a sixth input channel carries the depth, and every keypoint also reads out a 3D
-//     point: the attention-weighted mean of the frame's point map (each pixel's ray times its depth, in
-//     the camera frame, from the training data's field of view), pooled to the feature cells. Why: from
+//     point: the attention-weighted mean over the feature cells of each cell's point (its centre ray,
+//     from the training data's field of view, times the nearest depth in it; camera frame). Why: from
 //     one static camera a mark's pixel fixes a ray, not a point; at 128² the grasp mark's keypoint is
 //     0.5 cm off across the ray and its depth along it is guessed from appearance, which is where the
 //     policy's last centimetre went (docs/DESIGN.md §3). With the point, "TCP minus target" is linear in
