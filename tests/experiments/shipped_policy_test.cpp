@@ -73,6 +73,7 @@ OfflineError offline_error_cm(const std::string& name, bool anchors, const std::
       in.instruction = anchors ? loop::kAnchorInstruction : loop::kNoAnchorInstruction;
       in.robot = policy::RobotState{r.obs.T_world_tcp, r.obs.gripper_opening, {}};
       in.stage = r.stage;
+      if (policy.wants_depth()) in.depth_m = r.obs.frame.depth_m;  // rendered: the marker asks for it
       const auto out = policy.predict(in);
       double e2 = 0, s2 = 0;
       for (int d = 0; d < 3; ++d) {
