@@ -174,10 +174,7 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, b
       if (depth_m.size() != bgr.size())
         throw DatasetError(depth_path.string() + ": " + std::to_string(depth_m.cols) + "x" + std::to_string(depth_m.rows) +
                            ", its colour frame is " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows));
-      for (int r = 0; r < depth_m.rows; ++r)  // the file's 0 is "no surface"
-        for (float* d = depth_m.ptr<float>(r); d != depth_m.ptr<float>(r) + depth_m.cols; ++d)
-          if (*d <= 0.0f) *d = kFarDepthM;
-      downsample_depth(depth_m, image_size, &out->depth[i]);
+      downsample_depth(depth_m, image_size, &out->depth[i]);  // the file's 0 ("no surface") becomes far
     }
     const json& t = trajectory[i];
     const std::string twhere = trajectory_path.string() + ":" + std::to_string(i + 1);

@@ -24,7 +24,7 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   if (c.use_depth && !(c.tan_half_fov_x > 0 && c.tan_half_fov_y > 0 && c.tan_half_fov_x < 10 && c.tan_half_fov_y < 10))
     throw std::invalid_argument("tinyvla: use_depth needs the camera's tan_half_fov_x / _y in (0, 10)");
   nn::Sequential enc;
-  enc = conv_block(enc, c.use_depth ? 6 : 5, c.channels1, 5, 2);            // S/2
+  enc = conv_block(enc, c.use_depth ? 6 : 5, c.channels1, 5, 2);  // S/2 (RGB, CoordConv x / y, depth)
   enc = conv_block(enc, c.channels1, c.channels2, 3, 2);  // S/4
   enc = conv_block(enc, c.channels2, c.channels2, 3, 1);
   enc = conv_block(enc, c.channels2, c.channels3, 3, 1);
