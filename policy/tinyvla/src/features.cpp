@@ -21,19 +21,18 @@ void downsample_frame(const cv::Mat3b& rgb, int image_size, cv::Mat3b* out) {
 
 void downsample_depth(const cv::Mat1f& depth_m, int image_size, DepthMm* out) {
   if (depth_m.empty()) throw std::invalid_argument("tinyvla: empty depth frame");
-  cv::Mat1f filled(depth_m.size());
+  // Called every control step (TinyVlaPolicy::predict): the float buffers are kept per thread, so
+  // after the first frame of a size nothing is allocated.
+  thread_local cv::Mat1f filled, small;
+  filled.create(depth_m.size());
   for (int r = 0; r < depth_m.rows; ++r) {
     const float* in = depth_m.ptr<float>(r);
     float* o = filled.ptr<float>(r);
     for (int c = 0; c < depth_m.cols; ++c) o[c] = (in[c] > 0.0f && in[c] < kFarDepthM) ? in[c] : kFarDepthM;
   }
-  cv::Mat1f small;
-  if (filled.cols == image_size && filled.rows == image_size) {
-    small = filled;
-  } else {
-    cv::resize(filled, small, cv::Size(image_size, image_size), 0, 0, cv::INTER_AREA);
-  }
-  small.convertTo(*out, CV_16U, 1000.0);  // rounds and saturates
+  const bool same_size = filled.cols == image_size && filled.rows == image_size;
+  if (!same_size) cv::resize(filled, small, cv::Size(image_size, image_size), 0, 0, cv::INTER_AREA);
+  (same_size ? filled : small).convertTo(*out, CV_16U, 1000.0);  // rounds and saturates
 }
 
 Proprio proprio_features(const Eigen::Isometry3d& T_world_tcp, double gripper_opening, policy::TaskStage stage) {
