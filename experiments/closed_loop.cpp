@@ -124,6 +124,7 @@ sim_backend::EpisodeConfig episode_config(const ClosedLoopOptions& o, uint64_t s
 sim_backend::ExpertConfig labelling_expert(const ClosedLoopOptions& o) {
   sim_backend::ExpertConfig c;
   c.plan_from_measured = true;
+  c.funnel = o.labeller_funnel;
   c.max_step_m = o.labeller_step_m;
   return c;
 }

@@ -41,6 +41,10 @@ struct ClosedLoopOptions {
   // The re-planning expert's translation per step when it labels (DAgger, trace_path): the step of the
   // demonstrations the policy learnt from (their dataset's expert_step_m).
   double labeller_step_m = kDemonstrationStepM;
+  // The labeller's funnel (sim_backend::ExpertConfig::funnel): the approach follows from the state
+  // (a cone around the way in, straight to the pre-grasp from above it), not from the phase the
+  // labeller's own history left it in. false: the re-planning expert as collect's DART uses it.
+  bool labeller_funnel = true;
   // run_closed_loop only. Non-empty: one JSON line per step into this file (what went wrong where):
   // the stage, the TCP's offset from the grasp-anchor centre (world, m), the gripper opening, the
   // executed action, and what the re-planning expert would have done in the same state (a labeller,

@@ -682,6 +682,31 @@ Action ScriptedExpert::act_measured(const mjData* d) {
     R_carry_ = R_meas;
     enter(ExpertPhase::kLower);
   }
+  // The funnel (ExpertConfig::funnel): the phase before the grasp follows from where the tcp is.
+  bool in_cone = false, above_pre = false;
+  if (cfg_.funnel && !attached) {
+    const Vector3d along = p_tcp_grasp - p_pre;
+    const double length = along.norm();
+    const Vector3d u = along / std::max(length, 1e-9);
+    const Vector3d rel = p_meas - p_pre;
+    const double s = rel.dot(u);  // how far along the approach, from the pre-grasp
+    const double lateral = (rel - s * u).norm();
+    const double to_go = std::clamp(length - s, 0.0, length);
+    in_cone = s >= -cfg_.measured_reached_m && s <= length + cfg_.funnel_deep_m &&
+              lateral <= cfg_.off_path_m + cfg_.funnel_slope * to_go &&
+              angle_between(grasp_rotation(T_world_grasp), R_meas) <= cfg_.off_path_rad;
+    above_pre = !side && p_meas.z() >= p_pre.z() - cfg_.measured_reached_m &&
+                p_pre.z() >= T_world_object.translation().z() + object_top_z_ + cfg_.funnel_clear_m;
+    const bool open_close = phase_ == ExpertPhase::kClose && opening >= cfg_.open_enough &&
+                            (p_tcp_grasp - p_meas).norm() > 2 * cfg_.measured_grasp_m;
+    if (before_close || open_close) {
+      if (in_cone) {
+        if (phase_ != ExpertPhase::kApproach) enter(ExpertPhase::kApproach);
+      } else if (above_pre || open_close) {  // open_close outside the cone: back out the way in
+        if (phase_ != ExpertPhase::kPregrasp) enter(ExpertPhase::kPregrasp);
+      }
+    }
+  }
 
   Action a{0, 0, 0, 0, 0, 0, gripper_};
   auto at = [&](const Vector3d& p, const Matrix3d& R, double tol_m, double tol_rad) {
@@ -761,7 +786,7 @@ Action ScriptedExpert::act_measured(const mjData* d) {
         have_R_grasp_ = true;
         const double off = std::min(distance_to_segment(p_meas, p_transit, p_pre),
                                     distance_to_segment(p_meas, p_pre, p_tcp_grasp));
-        if (off > cfg_.pregrasp_off_path_m) {  // far from the way in: start over from above
+        if (!above_pre && !in_cone && off > cfg_.pregrasp_off_path_m) {  // far from the way in: start over from above
           enter(ExpertPhase::kRise);
           break;
         }
@@ -783,8 +808,10 @@ Action ScriptedExpert::act_measured(const mjData* d) {
         gripper_ = 1.0;
         R_grasp_ = grasp_rotation(T_world_grasp);
         have_R_grasp_ = true;
-        if (distance_to_segment(p_meas, p_pre, p_tcp_grasp) > cfg_.off_path_m ||
-            angle_between(R_grasp_, R_meas) > cfg_.off_path_rad) {  // pushed off the way in
+        const bool off_path = cfg_.funnel ? !in_cone
+                                          : distance_to_segment(p_meas, p_pre, p_tcp_grasp) > cfg_.off_path_m ||
+                                                angle_between(R_grasp_, R_meas) > cfg_.off_path_rad;
+        if (off_path) {  // pushed off the way in
           enter(ExpertPhase::kPregrasp);
           break;
         }
@@ -793,7 +820,7 @@ Action ScriptedExpert::act_measured(const mjData* d) {
           acted = true;
           break;
         }
-        if (at(p_tcp_grasp, R_grasp_, cfg_.measured_grasp_m, cfg_.measured_grasp_rad) &&
+        if (at(p_tcp_grasp, R_grasp_, cfg_.measured_grasp_m, cfg_.funnel ? cfg_.funnel_grasp_rad : cfg_.measured_grasp_rad) &&
             ++phase_steps_ > cfg_.settle_steps) {
           p_goal_ = p_tcp_grasp;
           R_hold_ = R_grasp_;
@@ -806,6 +833,12 @@ Action ScriptedExpert::act_measured(const mjData* d) {
         break;
       }
       case ExpertPhase::kClose:
+        if (cfg_.funnel && opening >= cfg_.open_enough) {  // not closed yet (whoever drives did not close)
+          gripper_ = 0.0;
+          move(p_goal_, R_hold_, cfg_.slow_step_m);
+          acted = true;
+          break;
+        }
         if (phase_steps_ >= cfg_.close_steps && holding) {
           p_goal_ = p_meas + Vector3d(0, 0, cfg_.lift_m);
           R_hold_ = R_meas;

@@ -460,3 +460,108 @@ TEST(ExpertReplanSlow, CleanEpisodes) {
   EXPECT_GE(t.rate(), 0.90);
   EXPECT_EQ(t.bad_labels, 0);
 }
+
+// --- the funnel (DAgger's labeller) ----------------------------------------------------------------
+// A learned policy comes down next to the grasp instead of along the way in. The state: the expert
+// (plan_from_measured, no funnel) drives a top-down grasp until its approach is under way, then
+// another actor pushes the tcp sideways, 7 mm per step, until it is 2 cm off the approach segment:
+// beyond off_path_m, within the funnel's cone. A fresh labeller handed that state says "back up"
+// without the funnel and "on down to the grasp" with it; the funnel expert then finishes the task
+// from there (its labels are actions that work, not only a different direction).
+TEST(ExpertReplan, FunnelLabelsASideStepNearTheGraspAsApproachNotRise) {
+  sb::Simulator& sim = simulator();
+  int tested = 0;
+  for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 12 && tested < 2; ++seed) {
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.width = config.height = 16;
+    const sb::SimObservation* obs = &sim.reset(config);
+    const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
+    if ((obs->T_world_object * grasp.T_object_grasp).linear()(2, 2) < 0.9) continue;  // top-down grasps only
+    ++tested;
+    SCOPED_TRACE("seed " + std::to_string(seed) + " " + sim.episode().object + " " + sim.episode().affordance);
+    sb::ExpertConfig plain = expert_config(true);
+    plain.max_step_m = 0.007;  // the demonstrations' step (collect's expert_step_m)
+    sb::ScriptedExpert driver(sim.model(), sim.indices(), grasp, sim.episode().anchors.p_world_place, plain);
+    driver.set_controller(&sim.controller());
+    auto grasp_pose = [&](Vector3d* approach) {
+      const Eigen::Isometry3d T_world_grasp = obs->T_world_object * grasp.T_object_grasp;
+      *approach = T_world_grasp.linear().col(2);
+      return Vector3d(T_world_grasp.translation() - grasp.depth_m * *approach);
+    };
+    int step = 0;
+    for (; step < kMaxSteps; ++step) {
+      const sb::Action a = driver.act(sim.data());
+      Vector3d approach;
+      const Vector3d p_grasp = grasp_pose(&approach);
+      if (driver.phase() == sb::ExpertPhase::kApproach &&
+          (obs->T_world_tcp.translation() - p_grasp).dot(approach) < 0.04)
+        break;  // 4 cm to go (3.3-4 at 7 mm per step)
+      obs = &sim.step(a);
+    }
+    ASSERT_LT(step, kMaxSteps) << "the expert's approach never got within 4 cm of the grasp";
+    Vector3d approach;
+    const Vector3d p_grasp = grasp_pose(&approach);
+    const Vector3d side = approach.cross(Vector3d::UnitX()).normalized();
+    for (int i = 0; i < 3; ++i) obs = &sim.step(sb::Action{0.007 * side.x(), 0.007 * side.y(), 0.007 * side.z(), 0, 0, 0, 1});
+    for (int i = 0; i < 3; ++i) obs = &sim.step(sb::Action{0, 0, 0, 0, 0, 0, 1});  // settle
+    const Vector3d rel = obs->T_world_tcp.translation() - p_grasp;
+    const double lateral = (rel - rel.dot(approach) * approach).norm();
+    ASSERT_GT(lateral, plain.off_path_m);
+    ASSERT_LT(lateral, 0.03);
+
+    sb::ScriptedExpert without(sim.model(), sim.indices(), grasp, sim.episode().anchors.p_world_place, plain);
+    sb::ExpertConfig funnel = plain;
+    funnel.funnel = true;
+    sb::ScriptedExpert with(sim.model(), sim.indices(), grasp, sim.episode().anchors.p_world_place, funnel);
+    with.set_controller(&sim.controller());
+    const sb::Action up = without.act(sim.data());
+    const sb::Action in = with.act(sim.data());
+    EXPECT_GT(up[2], 0.0) << "without the funnel: back up (" << without.phase_name() << ")";
+    EXPECT_STREQ(with.phase_name(), "approach");
+    EXPECT_LT(in[2], 0.0);
+    const Vector3d move(in[0], in[1], in[2]);
+    EXPECT_GT(move.normalized().dot((p_grasp - obs->T_world_tcp.translation()).normalized()), 0.9)
+        << "with the funnel: straight on to the grasp pose";
+    EXPECT_EQ(in[6], 1.0);
+
+    // The funnel expert drives from here: it grasps and places.
+    for (int k = 0; k < kMaxSteps && !obs->events.done; ++k) obs = &sim.step(with.act(sim.data()));
+    EXPECT_TRUE(obs->events.grasp_success);
+    EXPECT_TRUE(obs->events.place_success);
+  }
+  EXPECT_EQ(tested, 2) << "fewer than two top-down grasps among the seeds";
+}
+
+// The funnel keeps the expert a labeller whose labels also work when executed: the DAgger-shaped
+// relabel run (half the steps with large noise) and the hand-over still complete the task.
+TEST(ExpertReplan, FunnelLabelsStillCompleteTheTask) {
+  sb::ExpertConfig funnel = expert_config(true);
+  funnel.funnel = true;
+  int ok = 0, n = 0, bad = 0;
+  for (int i = 0; i < 4; ++i) {
+    const uint64_t seed = kFirstSeed + i;
+    std::mt19937_64 rng(seed * 15485863 + 5);
+    std::bernoulli_distribution expert_executes(0.5);
+    const sb::CartesianControllerConfig limits;
+    sb::Simulator& sim = simulator();
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.width = config.height = 16;
+    const sb::SimObservation* obs = &sim.reset(config);
+    sb::ScriptedExpert expert(sim.model(), sim.indices(), sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance),
+                              sim.episode().anchors.p_world_place, funnel);
+    expert.set_controller(&sim.controller());
+    for (int step = 0; step < kMaxSteps && !obs->events.done; ++step) {
+      const sb::Action label = expert.act(sim.data());
+      bad += !label_ok(label, funnel);
+      obs = &sim.step(expert_executes(rng) ? label : with_noise(label, rng, 0.01, 0.05, limits));
+    }
+    ++n;
+    ok += obs->events.place_success;
+    std::printf("funnel relabel seed %llu %s %s: %s\n", static_cast<unsigned long long>(seed), sim.episode().object.c_str(),
+                sim.episode().affordance.c_str(), obs->events.place_success ? "OK" : "FAIL");
+  }
+  EXPECT_GE(ok, 3) << ok << " / " << n;
+  EXPECT_EQ(bad, 0);
+}

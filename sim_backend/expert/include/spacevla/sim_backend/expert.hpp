@@ -231,6 +231,30 @@ struct ExpertConfig {
   // Side-grasp rehearsals also with this noise on the executed actions (per component, seeded).
   double rehearsal_noise_m = 0.003;
   double rehearsal_noise_rad = 0.02;          // done: footprint centre this far from the place point -> again
+  // The funnel (plan_from_measured only; off by default, so collect's DART data stays as it is). For
+  // DAgger's labeller, whose states are a learned policy's: what to do next must follow from the
+  // state, not from the way the phase machine got there. Without it, a tcp that came down next to the
+  // grasp (the policy's diagonal descent) is labelled "straight up to the transit height", against
+  // every demonstration; with it:
+  //   * in the cone around the approach segment (pre-grasp -> grasp pose), of half-width off_path_m
+  //     at the grasp growing by funnel_slope per metre of approach still to go, and the tool within
+  //     off_path_rad of the grasp orientation: approach, straight to the grasp pose (a straight line
+  //     from inside the cone to its apex stays inside); the cone goes on funnel_deep_m beyond the
+  //     grasp pose (a policy that overshot the depth: back up to it);
+  //   * top-down grasps, at or above the pre-grasp's height (which must clear the object's top by
+  //     funnel_clear_m): straight to the pre-grasp, no rise and transit;
+  //   * it closes within funnel_grasp_rad of the grasp orientation, not measured_grasp_rad: the
+  //     policies under-turn the wrist (a rare, large yaw decoded by expectation), and a label that
+  //     waits for 3 deg never says "close" in their states;
+  //   * close, while the gripper has not closed yet (the policy did not close): hold and keep
+  //     labelling "close" (its clock starts when the gripper closes); drifted off the grasp pose:
+  //     approach again.
+  // Everything else (below the pre-grasp outside the cone: back up first) as without it.
+  bool funnel = false;
+  double funnel_slope = 0.5;
+  double funnel_clear_m = 0.02;
+  double funnel_deep_m = 0.02;
+  double funnel_grasp_rad = 0.15;
 };
 
 enum class ExpertPhase { kRise, kTransit, kTurn, kPregrasp, kApproach, kClose, kLift, kCarry, kLower, kRelease,
