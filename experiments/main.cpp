@@ -247,6 +247,8 @@ int main(int argc, char** argv) {
       nlohmann::json rows = nlohmann::json::array();
       for (const auto& e : s.episodes) rows.push_back(episode_json(e));
       std::ofstream(rollout_json) << nlohmann::json{{"checkpoint", rollout_checkpoint}, {"camera", rollout_camera},
+                                                    {"ensemble_decay", rollout_policy.ensemble_decay},
+                                                    {"max_steps", rollout.max_steps},
                                                     {"full_success", s.full_successes()},
                                                     {"grasp_success", s.grasp_successes()}, {"episodes", rows}}
                                          .dump(1)

@@ -637,6 +637,29 @@ void ScriptedExpert::recover(const mjData* d) {
   enter(ExpertPhase::kRise);
 }
 
+bool ScriptedExpert::closing_grasps(const mjData* d) const {
+  // Rehearse on a copy of the state with a controller of its own (as plan_side_tilt does): close in
+  // place, then lift; the episode's mjData is never written.
+  mjData* s = mj_makeData(m_);
+  mj_copyData(s, m_, d);
+  bool grasped = false;
+  {
+    CartesianController ctrl(m_, s);
+    const Isometry3d T0 = object_pose(s);
+    for (int k = 0; k < cfg_.close_steps + 2; ++k) ctrl.step(Action{0, 0, 0, 0, 0, 0, 0});
+    const int lift_steps = 6;
+    for (int k = 0; k < lift_steps; ++k) ctrl.step(Action{0, 0, cfg_.max_step_m, 0, 0, 0, 0});
+    const std::array<bool, 2> pads = pad_contacts(s);
+    const Isometry3d T1 = object_pose(s);
+    // Up in both pads, and not hanging askew (a grasp on the very edge of a rim tilts the object,
+    // which then does not stand when it is put down).
+    grasped = pads[0] && pads[1] && T1.translation().z() - T0.translation().z() >= 0.6 * lift_steps * cfg_.max_step_m &&
+              std::acos(std::clamp(T0.linear().col(2).dot(T1.linear().col(2)), -1.0, 1.0)) <= cfg_.funnel_tilt_rad;
+  }
+  mj_deleteData(s);
+  return grasped;
+}
+
 Action ScriptedExpert::act_measured(const mjData* d) {
   const Isometry3d T_meas = site_pose(d, idx_.robot.tcp_site);
   if (!started_) {
@@ -697,10 +720,17 @@ Action ScriptedExpert::act_measured(const mjData* d) {
               angle_between(grasp_rotation(T_world_grasp), R_meas) <= cfg_.off_path_rad;
     above_pre = !side && p_meas.z() >= p_pre.z() - cfg_.measured_reached_m &&
                 p_pre.z() >= T_world_object.translation().z() + object_top_z_ + cfg_.funnel_clear_m;
-    const bool open_close = phase_ == ExpertPhase::kClose && opening >= cfg_.open_enough &&
-                            (p_tcp_grasp - p_meas).norm() > 2 * cfg_.measured_grasp_m;
+    // Gripper open before the grasp, or "closing" while whoever drives has not closed: whether to
+    // close is judged afresh in every such state.
+    const bool open_close = phase_ == ExpertPhase::kClose && opening >= cfg_.open_enough;
     if (before_close || open_close) {
-      if (in_cone) {
+      const bool near = (p_tcp_grasp - p_meas).norm() <= cfg_.funnel_try_m && lateral <= cfg_.funnel_close_lateral_m &&
+                        angle_between(grasp_rotation(T_world_grasp), R_meas) <= cfg_.funnel_grasp_rad;
+      if (!rehearsal_ && near && opening >= cfg_.open_enough && closing_grasps(d)) {
+        if (phase_ != ExpertPhase::kClose) enter(ExpertPhase::kClose);
+        p_goal_ = p_meas;  // close here
+        R_hold_ = R_meas;
+      } else if (in_cone) {
         if (phase_ != ExpertPhase::kApproach) enter(ExpertPhase::kApproach);
       } else if (above_pre || open_close) {  // open_close outside the cone: back out the way in
         if (phase_ != ExpertPhase::kPregrasp) enter(ExpertPhase::kPregrasp);

@@ -527,8 +527,8 @@ TEST(ExpertReplan, FunnelLabelsASideStepNearTheGraspAsApproachNotRise) {
 
     // The funnel expert drives from here: it grasps and places.
     for (int k = 0; k < kMaxSteps && !obs->events.done; ++k) obs = &sim.step(with.act(sim.data()));
-    EXPECT_TRUE(obs->events.grasp_success);
-    EXPECT_TRUE(obs->events.place_success);
+    EXPECT_TRUE(obs->events.grasp_success) << "grasp point " << obs->events.grasp_distance_m << " m from the anchor";
+    EXPECT_TRUE(obs->events.place_success) << "object " << obs->events.place_distance_m << " m from the place anchor";
   }
   EXPECT_EQ(tested, 2) << "fewer than two top-down grasps among the seeds";
 }

@@ -243,18 +243,27 @@ struct ExpertConfig {
   //     grasp pose (a policy that overshot the depth: back up to it);
   //   * top-down grasps, at or above the pre-grasp's height (which must clear the object's top by
   //     funnel_clear_m): straight to the pre-grasp, no rise and transit;
-  //   * it closes within funnel_grasp_rad of the grasp orientation, not measured_grasp_rad: the
-  //     policies under-turn the wrist (a rare, large yaw decoded by expectation), and a label that
-  //     waits for 3 deg never says "close" in their states;
-  //   * close, while the gripper has not closed yet (the policy did not close): hold and keep
-  //     labelling "close" (its clock starts when the gripper closes); drifted off the grasp pose:
-  //     approach again.
+  //   * when to close is a fact about the state, not the 4 mm of the demonstrations: with the gripper
+  //     open within funnel_try_m of the grasp pose, funnel_close_lateral_m of its approach line (the
+  //     task counts a grasp only where the gripper's centre line enters the surface within the
+  //     grasp anchor's 2 cm) and funnel_grasp_rad of its orientation, the
+  //     expert rehearses on a copy of mjData (its own controller; close in place, then lift 6 steps)
+  //     and labels "close, here" if the object comes up in both pads, tilted by at most
+  //     funnel_tilt_rad. A learned policy that hovers
+  //     1 cm off (its perception's floor) and is always told "a little closer" learns never to
+  //     close (measured: DAgger with the 4 mm rule, 0 / 20 grasps). The approach still closes at
+  //     the grasp pose as before (within funnel_grasp_rad: the policies under-turn the wrist);
+  //   * close, while the gripper has not closed yet (the policy did not close): judged again each
+  //     step as above (close here, or approach); its clock starts when the gripper closes.
   // Everything else (below the pre-grasp outside the cone: back up first) as without it.
   bool funnel = false;
   double funnel_slope = 0.5;
   double funnel_clear_m = 0.02;
   double funnel_deep_m = 0.02;
   double funnel_grasp_rad = 0.15;
+  double funnel_try_m = 0.015;
+  double funnel_tilt_rad = 0.25;
+  double funnel_close_lateral_m = 0.01;
 };
 
 enum class ExpertPhase { kRise, kTransit, kTurn, kPregrasp, kApproach, kClose, kLift, kCarry, kLower, kRelease,
@@ -302,6 +311,7 @@ class ScriptedExpert {
   Action act_measured(const mjData* d);  // plan_from_measured
   void recover(const mjData* d);         // plan_from_measured: the object was lost, grasp it again
   bool executable(const Action& a) const;  // by the controller's preview (true without a controller)
+  bool closing_grasps(const mjData* d) const;  // funnel: closing here, then lifting, holds the object
   void enter(ExpertPhase p);
   bool robot_touches_table(const mjData* d) const;
   void plan_side_tilt(const mjData* d);
