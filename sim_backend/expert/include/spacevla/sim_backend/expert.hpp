@@ -243,16 +243,16 @@ struct ExpertConfig {
   //     grasp pose (a policy that overshot the depth: back up to it);
   //   * top-down grasps, at or above the pre-grasp's height (which must clear the object's top by
   //     funnel_clear_m): straight to the pre-grasp, no rise and transit;
-  //   * when to close is a fact about the state, not the 4 mm of the demonstrations: with the gripper
+  //   * whether to close is a fact about the state, not the demonstrations' 4 mm: with the gripper
   //     open within funnel_try_m of the grasp pose, funnel_close_lateral_m of its approach line (the
   //     task counts a grasp only where the gripper's centre line enters the surface within the
-  //     grasp anchor's 2 cm) and funnel_grasp_rad of its orientation, the
-  //     expert rehearses on a copy of mjData (its own controller; close in place, then lift 6 steps)
-  //     and labels "close, here" if the object comes up in both pads, tilted by at most
-  //     funnel_tilt_rad. A learned policy that hovers
-  //     1 cm off (its perception's floor) and is always told "a little closer" learns never to
-  //     close (measured: DAgger with the 4 mm rule, 0 / 20 grasps). The approach still closes at
-  //     the grasp pose as before (within funnel_grasp_rad: the policies under-turn the wrist);
+  //     grasp anchor's 2 cm) and funnel_grasp_rad of its orientation, the expert rehearses on a
+  //     copy of mjData (a controller of its own; close in place, then lift 6 steps) and labels
+  //     "close, here" if the object comes up in both pads, tilted by at most funnel_tilt_rad. Else
+  //     the approach closes at the grasp pose as before, within funnel_grasp_rad (the policies
+  //     under-turn the wrist). Why: a policy hovering 1-2 cm off (its perception's floor) that is
+  //     always told "a little closer" learns never to close. Measured: one DAgger round taught
+  //     tinyvla not to close with either rule (docs/DESIGN.md §3), so this is not yet enough;
   //   * close, while the gripper has not closed yet (the policy did not close): judged again each
   //     step as above (close here, or approach); its clock starts when the gripper closes.
   // Everything else (below the pre-grasp outside the cone: back up first) as without it.
