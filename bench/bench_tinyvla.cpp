@@ -81,7 +81,7 @@ int main(int argc, char** argv) {
   torch::manual_seed(0);
   nlohmann::json rows = nlohmann::json::array();
   double baseline = 0;
-  for (int size : {96, 128}) {
+  for (int size : {96, 128, 224}) {  // 224: the native frame (the finer view docs/DESIGN.md §3 asks for)
     TinyVlaConfig c;
     c.image_size = size;
     c.vocab_size = 20;
