@@ -398,6 +398,7 @@ TEST(ExpertReplan, RegraspsADroppedObject) {
 TEST(ExpertReplan, DefaultModeIsTheDefaultAndIgnoresADrop) {
   const sb::ExpertConfig c;
   EXPECT_FALSE(c.plan_from_measured);
+  EXPECT_FALSE(c.funnel);  // collect's DART expert (plan_from_measured) keeps its labels: datasets resume byte for byte
   const DropOutcome d = drop_recovery(kFirstSeed, false);
   ASSERT_TRUE(d.dropped);
   EXPECT_EQ(d.o.recoveries, 0);
