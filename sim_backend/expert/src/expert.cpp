@@ -715,9 +715,9 @@ Action ScriptedExpert::act_measured(const mjData* d) {
     const double s = rel.dot(u);  // how far along the approach, from the pre-grasp
     const double lateral = (rel - s * u).norm();
     const double to_go = std::clamp(length - s, 0.0, length);
+    const double off_grasp_rad = angle_between(grasp_rotation(T_world_grasp), R_meas);
     in_cone = s >= -cfg_.measured_reached_m && s <= length + cfg_.funnel_deep_m &&
-              lateral <= cfg_.off_path_m + cfg_.funnel_slope * to_go &&
-              angle_between(grasp_rotation(T_world_grasp), R_meas) <= cfg_.off_path_rad;
+              lateral <= cfg_.off_path_m + cfg_.funnel_slope * to_go && off_grasp_rad <= cfg_.off_path_rad;
     above_pre = !side && p_meas.z() >= p_pre.z() - cfg_.measured_reached_m &&
                 p_pre.z() >= T_world_object.translation().z() + object_top_z_ + cfg_.funnel_clear_m;
     // Gripper open before the grasp, or "closing" while whoever drives has not closed: whether to
@@ -725,7 +725,7 @@ Action ScriptedExpert::act_measured(const mjData* d) {
     const bool open_close = phase_ == ExpertPhase::kClose && opening >= cfg_.open_enough;
     if (before_close || open_close) {
       const bool near = (p_tcp_grasp - p_meas).norm() <= cfg_.funnel_try_m && lateral <= cfg_.funnel_close_lateral_m &&
-                        angle_between(grasp_rotation(T_world_grasp), R_meas) <= cfg_.funnel_grasp_rad;
+                        off_grasp_rad <= cfg_.funnel_grasp_rad;
       if (!rehearsal_ && near && opening >= cfg_.open_enough && closing_grasps(d)) {
         if (phase_ != ExpertPhase::kClose) enter(ExpertPhase::kClose);
         p_goal_ = p_meas;  // close here

@@ -66,9 +66,10 @@ int slow_episode_count() {
   return env && std::atoi(env) > 0 ? std::atoi(env) : 30;
 }
 
-sb::ExpertConfig expert_config(bool plan_from_measured) {
+sb::ExpertConfig expert_config(bool plan_from_measured, bool funnel = false) {
   sb::ExpertConfig c;
   c.plan_from_measured = plan_from_measured;
+  c.funnel = funnel;
   return c;
 }
 
@@ -144,13 +145,13 @@ void trace(const sb::Simulator& sim, int step, const sb::ScriptedExpert& expert,
 
 // The local loop: reset, then per step (until the Simulator's task monitor says done or kMaxSteps)
 // the expert labels the state from `expert_from` on, and `execute` says what the robot does.
-Outcome run_loop(uint64_t seed, bool plan_from_measured, int expert_from, const Executor& execute) {
+Outcome run_loop(uint64_t seed, bool plan_from_measured, int expert_from, const Executor& execute, bool funnel = false) {
   sb::Simulator& sim = simulator();
   sb::EpisodeConfig config;
   config.seed = seed;
   config.width = config.height = 16;
   const sb::SimObservation* obs = &sim.reset(config);
-  const sb::ExpertConfig ecfg = expert_config(plan_from_measured);
+  const sb::ExpertConfig ecfg = expert_config(plan_from_measured, funnel);
   sb::ScriptedExpert expert(sim.model(), sim.indices(), sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance),
                             sim.episode().anchors.p_world_place, ecfg);
   expert.set_controller(&sim.controller());
@@ -264,7 +265,8 @@ Tally hand_over(int n, bool measured) {
 }
 
 // --- relabel (DAgger) ------------------------------------------------------------------------------
-Tally relabel(int n, bool measured) {
+// funnel: the labeller's funnel (ExpertConfig::funnel) on.
+Tally relabel(int n, bool measured, bool funnel = false) {
   Tally t;
   for (int i = 0; i < n; ++i) {
     const uint64_t seed = kFirstSeed + i;
@@ -274,7 +276,7 @@ Tally relabel(int n, bool measured) {
     const sb::CartesianControllerConfig limits;
     const Outcome o = run_loop(seed, measured, 0, [&](int, const sb::SimObservation&, const sb::Action* label) {
       return expert_executes(rng) ? *label : with_noise(*label, rng, 0.01, 0.05, limits);
-    });
+    }, funnel);
     t.add(o, o.events.place_success);
     print("relabel", measured, seed, o, o.events.place_success);
   }
@@ -535,34 +537,9 @@ TEST(ExpertReplan, FunnelLabelsASideStepNearTheGraspAsApproachNotRise) {
 }
 
 // The funnel keeps the expert a labeller whose labels also work when executed: the DAgger-shaped
-// relabel run (half the steps with large noise) and the hand-over still complete the task.
+// relabel run (half the steps with large noise, seeds 1000-1003) still completes the task.
 TEST(ExpertReplan, FunnelLabelsStillCompleteTheTask) {
-  sb::ExpertConfig funnel = expert_config(true);
-  funnel.funnel = true;
-  int ok = 0, n = 0, bad = 0;
-  for (int i = 0; i < 4; ++i) {
-    const uint64_t seed = kFirstSeed + i;
-    std::mt19937_64 rng(seed * 15485863 + 5);
-    std::bernoulli_distribution expert_executes(0.5);
-    const sb::CartesianControllerConfig limits;
-    sb::Simulator& sim = simulator();
-    sb::EpisodeConfig config;
-    config.seed = seed;
-    config.width = config.height = 16;
-    const sb::SimObservation* obs = &sim.reset(config);
-    sb::ScriptedExpert expert(sim.model(), sim.indices(), sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance),
-                              sim.episode().anchors.p_world_place, funnel);
-    expert.set_controller(&sim.controller());
-    for (int step = 0; step < kMaxSteps && !obs->events.done; ++step) {
-      const sb::Action label = expert.act(sim.data());
-      bad += !label_ok(label, funnel);
-      obs = &sim.step(expert_executes(rng) ? label : with_noise(label, rng, 0.01, 0.05, limits));
-    }
-    ++n;
-    ok += obs->events.place_success;
-    std::printf("funnel relabel seed %llu %s %s: %s\n", static_cast<unsigned long long>(seed), sim.episode().object.c_str(),
-                sim.episode().affordance.c_str(), obs->events.place_success ? "OK" : "FAIL");
-  }
-  EXPECT_GE(ok, 3) << ok << " / " << n;
-  EXPECT_EQ(bad, 0);
+  const Tally t = relabel(4, true, true);
+  EXPECT_GE(t.ok, 3) << t.ok << " / " << t.n;
+  EXPECT_EQ(t.bad_labels, 0);
 }
