@@ -245,6 +245,13 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
         ep.depth.emplace_back();
         tinyvla::downsample_depth(r.obs.frame.depth_m, options.image_size, &ep.depth.back());
       }
+      if (options.fovea.size > 0) {
+        const cv::Point origin = tinyvla::fovea_origin(r.obs.camera, r.obs.T_world_tcp.translation(),
+                                                       options.fovea.size, options.fovea.margin);
+        ep.fovea_origin.push_back(origin);
+        ep.fovea.emplace_back();
+        tinyvla::cut_window(r.marked, origin, options.fovea.size + 2 * options.fovea.margin, &ep.fovea.back());
+      }
       ep.proprio.push_back(tinyvla::proprio_features(r.obs.T_world_tcp, r.obs.gripper_opening, r.stage));
       ep.labels.push_back(r.label);
       ep.stages.push_back(r.stage);

@@ -87,6 +87,7 @@ struct DaggerOptions {
   ClosedLoopOptions rollout;  // seeds, camera, size, steps
   int image_size = 128;       // the frames are stored downsampled to the network's input
   bool depth = false;         // also each step's depth (a depth network's DAgger)
+  tinyvla::FoveaLoad fovea;   // also each step's window around the TCP (a fovea network's DAgger)
 };
 
 // One DAgger round: the policy acts, the expert labels. Returns one EpisodeFrames per rollout (train

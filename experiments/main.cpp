@@ -171,6 +171,14 @@ int main(int argc, char** argv) {
   train_cmd->add_flag("--depth", train.model.use_depth,
                       "also feed the depth (a dataset from collect --depth): a sixth input channel and a 3D point per "
                       "keypoint; with --init from a checkpoint without depth, its weights grow into the new network");
+  train_cmd->add_option("--fovea", train.model.fovea_size,
+                        "also feed a window of this many full-frame pixels around the TCP's image (the measured TCP "
+                        "projected through the recording camera; 0: none, 64 is about 25 cm on the table) to a second "
+                        "encoder; with --init from a checkpoint without one, its weights grow into the new network")
+      ->capture_default_str();
+  train_cmd->add_option("--fovea-shift-px", train.fovea_shift_px,
+                        "random shift of the fovea window while training, +- full-frame pixels")
+      ->capture_default_str();
   train_cmd->add_option("--mixture", train.model.mixture_components, "Gaussians per action dimension in the bin head")
       ->capture_default_str();
   train_cmd->add_option("--init", train.init_dir, "start from this checkpoint folder's weights (same network and data)");

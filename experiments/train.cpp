@@ -34,6 +34,7 @@ json record_json(const tinyvla::EpochRecord& r) {
             {"grasp_mark_error_px", r.grasp_mark_error_px},
             {"place_mark_error_px", r.place_mark_error_px},
             {"tcp_keypoint_error_px", r.tcp_keypoint_error_px},
+            {"fovea_grasp_mark_error_px", r.fovea_grasp_mark_error_px},
             {"samples_per_s", r.samples_per_s},
             {"elapsed_s", r.elapsed_s},
             {"learning_rate", r.learning_rate},
@@ -117,6 +118,12 @@ void write_loss_curve(const std::vector<tinyvla::EpochRecord>& history, const st
   cv::imwrite(png_path, img);
 }
 
+namespace {
+tinyvla::FoveaLoad fovea_load(const TrainCommandOptions& o) {
+  return {o.model.fovea_size, o.model.fovea_size > 0 ? std::max(0, o.fovea_shift_px) : 0};
+}
+}  // namespace
+
 int run_train(const TrainCommandOptions& o) {
   torch::set_num_threads(std::max(1, o.threads));
   tinyvla::LoadedDataset data;
@@ -131,7 +138,7 @@ int run_train(const TrainCommandOptions& o) {
           progress->advance();
           (void)done;
         },
-        o.model.use_depth);
+        o.model.use_depth, fovea_load(o));
     if (progress) progress->finish();
   } catch (const tinyvla::DatasetError& e) {
     std::cerr << "spacevla train: " << e.what() << "\n";
@@ -167,6 +174,7 @@ int run_train(const TrainCommandOptions& o) {
                 {"final_learning_rate", o.train.final_learning_rate},
                 {"weight_decay", o.train.weight_decay},
                 {"shift_px", o.train.shift_px},
+                {"fovea_shift_px", fovea_load(o).margin},
                 {"keypoint_weight", o.train.keypoint_weight},
                 {"brightness", o.train.brightness},
                 {"contrast", o.train.contrast},
@@ -208,6 +216,11 @@ int run_train(const TrainCommandOptions& o) {
     c.labeller_step_m = labeller_step_m;
     if (!o.assets_dir.empty()) c.assets_dir = o.assets_dir;
     c.workers = o.workers;
+    // The closed loop renders the frames the data was recorded at (a fovea is cut from them 1:1).
+    if (const auto& cam = trainer.data().camera) {
+      c.width = cam->intrinsics.width;
+      c.height = cam->intrinsics.height;
+    }
     return c;
   };
   auto policy_factory = [&]() -> PolicyFactory {
@@ -255,10 +268,13 @@ int run_train(const TrainCommandOptions& o) {
     }
     std::fprintf(stderr,
                  "%sepoch %d  train %.4f  val %.4f  next-step %.3f cm  grasp %.3f cm  place %.3f cm  keypoints %.1f / %.1f / %.1f px  "
-                 "%.0f samples/s%s\n",
+                 "%s%.0f samples/s%s\n",
                  o.quiet ? "" : "\r\033[K", r.epoch, r.train_loss, r.val_loss, r.translation_error_cm, r.grasp_error_cm,
-                 r.place_error_cm, r.grasp_mark_error_px, r.place_mark_error_px, r.tcp_keypoint_error_px, r.samples_per_s,
-                 best_epoch == r.epoch ? "  (best)" : "");
+                 r.place_error_cm, r.grasp_mark_error_px, r.place_mark_error_px, r.tcp_keypoint_error_px,
+                 r.fovea_grasp_mark_error_px >= 0
+                     ? ("fovea " + std::to_string(r.fovea_grasp_mark_error_px).substr(0, 4) + " px  ").c_str()
+                     : "",
+                 r.samples_per_s, best_epoch == r.epoch ? "  (best)" : "");
     json epochs = json::array();
     for (const auto& h : trainer.history()) epochs.push_back(record_json(h));
     epochs.push_back(record_json(r));
@@ -286,6 +302,7 @@ int run_train(const TrainCommandOptions& o) {
     d.rollout = closed_loop_options(seeds, o.dagger_max_steps);
     d.image_size = o.model.image_size;
     d.depth = o.model.use_depth;
+    d.fovea = fovea_load(o);
     std::unique_ptr<Progress> bar;
     if (!o.quiet) bar = std::make_unique<Progress>("dagger r" + std::to_string(round), o.dagger_episodes, 0);
     ClosedLoopSummary rollouts;

@@ -21,6 +21,8 @@ struct TrainCommandOptions {
   tinyvla::TinyVlaConfig model;
   tinyvla::TrainOptions train;
   std::string init_dir;  // start from this checkpoint's weights
+  // A fovea network's random shift of its window, +- pixels of the full frame (model.fovea_size > 0).
+  int fovea_shift_px = 2;
   int threads = 2;
   bool quiet = false;
   // Closed loop (needs the simulator): after the demonstrations' epochs, and after each DAgger round,

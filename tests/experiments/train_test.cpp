@@ -231,6 +231,48 @@ TEST(Train, WithDepthGrowsFromACheckpointAndActsOnTheRenderedDepth) {
   fs::remove_all(plain.out_dir);
 }
 
+// train --fovea --init (a network without a fovea grows into one with it): the checkpoint records
+// the recording camera, the window's keypoint finds the grasp mark (its error is recorded), the policy
+// acts in closed loop on the frames the simulator renders, and a DAgger round cuts its windows too.
+TEST(Train, WithAFoveaGrowsFromACheckpointActsAndRunsDagger) {
+  ex::TrainCommandOptions plain = small_train("plain_fovea");
+  plain.train.epochs = 1;
+  ASSERT_EQ(ex::run_train(plain), 0);
+  ex::TrainCommandOptions t = small_train("fovea");
+  t.train.epochs = 1;
+  t.model.fovea_size = 16;
+  t.init_dir = (fs::path(plain.out_dir) / "best").string();
+  t.dagger_rounds = 1;
+  t.dagger_episodes = 1;
+  t.dagger_epochs = 1;
+  t.dagger_max_steps = 10;
+  ASSERT_EQ(ex::run_train(t), 0);
+  const auto ck = spacevla::tinyvla::load_checkpoint((fs::path(t.out_dir) / "best").string());
+  EXPECT_EQ(ck.config.fovea_size, 16);
+  EXPECT_EQ(ck.config.fovea_camera.intrinsics.width, 64);  // collect's frames
+  EXPECT_EQ(ck.config.fovea_camera.intrinsics.height, 64);
+  std::ifstream in(fs::path(t.out_dir) / "training.json");
+  const nlohmann::json log = nlohmann::json::parse(in);
+  ASSERT_EQ(log["epochs"].size(), 2u);
+  for (const auto& e : log["epochs"]) EXPECT_GE(e["fovea_grasp_mark_error_px"].get<double>(), 0) << e.dump();
+  EXPECT_EQ(log["dagger"][0]["frames_added"].get<int>(), 10);
+  const auto s = ex::run_closed_loop(
+      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((fs::path(t.out_dir) / "best").string()); },
+      small_loop({7}, 10));
+  ASSERT_EQ(s.episodes.size(), 1u);
+  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
+  EXPECT_EQ(s.episodes[0].steps, 10);
+  // Frames of another size than the recording camera's: the episode ends on the policy's error.
+  ex::ClosedLoopOptions other = small_loop({7}, 10);
+  other.width = other.height = 48;
+  const auto bad = ex::run_closed_loop(
+      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((fs::path(t.out_dir) / "best").string()); }, other);
+  ASSERT_EQ(bad.episodes.size(), 1u);
+  EXPECT_NE(bad.episodes[0].message.find("image: 48x48"), std::string::npos) << bad.episodes[0].message;
+  fs::remove_all(t.out_dir);
+  fs::remove_all(plain.out_dir);
+}
+
 TEST(Train, ABrokenDatasetIsNamedAndNothingIsWritten) {
   const fs::path broken = fs::temp_directory_path() / ("spacevla_train_test_broken_data_" + std::to_string(::getpid()));
   fs::remove_all(broken);

@@ -20,6 +20,8 @@ json config_to_json(const TinyVlaConfig& c) {
     j["use_depth"] = true;
     j["tan_half_fov"] = {c.tan_half_fov_x, c.tan_half_fov_y};
   }
+  if (c.fovea_size > 0)
+    j["fovea"] = {{"size", c.fovea_size}, {"keypoints", c.fovea_keypoints}, {"camera", camera_to_json(c.fovea_camera)}};
   return j;
 }
 
@@ -46,6 +48,11 @@ TinyVlaConfig config_from_json(const json& j) {
     if (c.use_depth) {
       c.tan_half_fov_x = j.at("tan_half_fov").at(0).get<double>();
       c.tan_half_fov_y = j.at("tan_half_fov").at(1).get<double>();
+    }
+    if (j.contains("fovea")) {
+      c.fovea_size = j["fovea"].at("size").get<int>();
+      c.fovea_keypoints = j["fovea"].at("keypoints").get<int>();
+      c.fovea_camera = camera_from_json(j["fovea"].at("camera"), "config.fovea.camera");
     }
   } catch (const json::exception& e) {
     throw std::invalid_argument(std::string("config: ") + e.what());
@@ -80,7 +87,12 @@ void grow_weights(const TinyVlaNet& from, TinyVlaNet& to) {
     slice.copy_(src);
   };
   for (auto& p : to->named_parameters()) {
-    if (!params.contains(p.key())) throw std::invalid_argument("--init: the checkpoint has no " + p.key());
+    if (!params.contains(p.key())) {
+      // A new module (the fovea encoder) keeps its fresh initialisation; what feeds fc1 from it starts
+      // at zero there (copy_into), so the grown network computes the checkpoint's function.
+      if (p.key().rfind("fovea_", 0) == 0) continue;
+      throw std::invalid_argument("--init: the checkpoint has no " + p.key());
+    }
     copy_into(p.key(), params[p.key()], p.value());
   }
   for (auto& b : to->named_buffers())

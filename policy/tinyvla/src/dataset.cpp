@@ -76,17 +76,12 @@ void read_annotations(const fs::path& path, std::vector<KeypointTargets>* marks,
     for (const json& f : a["frames"]) {
       const std::size_t step = f.at("step").get<std::size_t>();
       if (step >= marks->size()) continue;  // the final observation has no action
-      const json& c = f.at("camera");
-      const json& k = c.at("intrinsics");
       projection::Camera camera;
-      camera.intrinsics = {k.at("width").get<int>(), k.at("height").get<int>(), k.at("fx").get<double>(),
-                           k.at("fy").get<double>(), k.at("cx").get<double>(), k.at("cy").get<double>()};
-      if (c.contains("distortion")) {
-        const json& d = c["distortion"];
-        camera.distortion = {d.at("k1").get<double>(), d.at("k2").get<double>(), d.at("p1").get<double>(),
-                             d.at("p2").get<double>(), d.at("k3").get<double>()};
+      try {
+        camera = camera_from_json(f.at("camera"), path.string() + ": frames[step " + std::to_string(step) + "].camera");
+      } catch (const std::invalid_argument& e) {
+        throw DatasetError(e.what());
       }
-      camera.T_world_cam = pose_of(c.at("T_world_cam"), path.string() + ": frames[step " + std::to_string(step) + "].camera.T_world_cam");
       (*cameras)[step] = camera;
       const int width = camera.intrinsics.width, height = camera.intrinsics.height;
       for (const json& m : f.at("masks")) {
@@ -106,8 +101,8 @@ struct EpisodeRef {
   bool train = true;
 };
 
-void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, bool depth, EpisodeFrames* out,
-                  cv::Size* frame_size, std::mutex* size_mutex) {
+void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, bool depth, const FoveaLoad& fovea,
+                  EpisodeFrames* out, cv::Size* frame_size, std::mutex* size_mutex) {
   const fs::path dir = root / ref.directory;
   const fs::path samples_path = dir / "openvla_train.jsonl";
   const fs::path trajectory_path = dir / "trajectory.jsonl";
@@ -130,10 +125,16 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, b
     const auto& k = cameras[0]->intrinsics;
     out->tan_half_fov_x = k.width / (2.0 * k.fx);
     out->tan_half_fov_y = k.height / (2.0 * k.fy);
-  } else if (depth) {
-    throw DatasetError((dir / "annotations.json").string() + ": needed with depth (the camera's field of view)");
+    out->camera = cameras[0];
+  } else if (depth || fovea.size > 0) {
+    throw DatasetError((dir / "annotations.json").string() + ": needed with " + (depth ? "depth" : "a fovea") +
+                       " (the recording camera)");
   }
   if (depth) out->depth.resize(samples.size());
+  if (fovea.size > 0) {
+    out->fovea.resize(samples.size());
+    out->fovea_origin.resize(samples.size());
+  }
   cv::Mat3b small;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const std::string where = samples_path.string() + ":" + std::to_string(i + 1);
@@ -188,6 +189,17 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, b
     const Eigen::Isometry3d T_world_tcp = pose_of(t["T_world_tcp"], twhere + ".T_world_tcp");
     out->proprio[i] = proprio_features(T_world_tcp, t["gripper_opening"].get<double>(), out->stages[i]);
     if (cameras[i]) set_tcp(&out->keypoint_targets[i], *cameras[i], T_world_tcp.translation());
+    if (fovea.size > 0) {
+      if (!cameras[i])
+        throw DatasetError((dir / "annotations.json").string() + ": no camera for step " + std::to_string(i) +
+                           " (a fovea is cut around the TCP's image)");
+      if (cameras[i]->intrinsics.width != rgb.cols || cameras[i]->intrinsics.height != rgb.rows)
+        throw DatasetError(image.string() + ": " + std::to_string(rgb.cols) + "x" + std::to_string(rgb.rows) +
+                           ", its camera in annotations.json is " + std::to_string(cameras[i]->intrinsics.width) + "x" +
+                           std::to_string(cameras[i]->intrinsics.height));
+      out->fovea_origin[i] = fovea_origin(*cameras[i], T_world_tcp.translation(), fovea.size, fovea.margin);
+      cut_window(rgb, out->fovea_origin[i], fovea.size + 2 * fovea.margin, &out->fovea[i]);
+    }
   }
 }
 
@@ -201,7 +213,10 @@ std::size_t LoadedDataset::frames(bool train) const {
 }
 
 LoadedDataset load_dataset(const std::string& root_str, int image_size, int threads,
-                           const std::function<void(int, int)>& progress, bool depth) {
+                           const std::function<void(int, int)>& progress, bool depth, FoveaLoad fovea) {
+  if (fovea.size < 0 || fovea.margin < 0 || (fovea.size == 0 && fovea.margin > 0))
+    throw std::invalid_argument("load_dataset: fovea size " + std::to_string(fovea.size) + ", margin " +
+                                std::to_string(fovea.margin));
   const fs::path root(root_str);
   if (!fs::is_directory(root)) throw DatasetError(root_str + ": not a directory");
   const fs::path manifest_path = root / "dataset.json";
@@ -243,7 +258,7 @@ LoadedDataset load_dataset(const std::string& root_str, int image_size, int thre
         if (!error.empty()) return;
       }
       try {
-        load_episode(root, refs[i], image_size, depth, &data.episodes[i], &frame_size, &size_mutex);
+        load_episode(root, refs[i], image_size, depth, fovea, &data.episodes[i], &frame_size, &size_mutex);
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(error_mutex);
         if (error.empty()) error = e.what();
@@ -262,6 +277,16 @@ LoadedDataset load_dataset(const std::string& root_str, int image_size, int thre
   if (!error.empty()) throw DatasetError(error);
   if (data.frames(true) == 0) throw DatasetError(manifest_path.string() + ": no episode in the train split");
   data.depth = depth;
+  data.fovea = fovea;
+  for (const auto& e : data.episodes) {
+    if (!e.camera) continue;
+    if (!data.camera) {
+      data.camera = e.camera;
+    } else if (fovea.size > 0 && !same_camera(*data.camera, *e.camera)) {
+      throw DatasetError((root / e.name / "annotations.json").string() +
+                         ": another camera than the first episode's; a fovea model assumes one static camera");
+    }
+  }
   for (const auto& e : data.episodes) {
     if (e.tan_half_fov_x <= 0) continue;
     if (data.tan_half_fov_x <= 0) {

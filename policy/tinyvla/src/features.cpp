@@ -35,6 +35,89 @@ void downsample_depth(const cv::Mat1f& depth_m, int image_size, DepthMm* out) {
   (same_size ? filled : small).convertTo(*out, CV_16U, 1000.0);  // rounds and saturates
 }
 
+cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp, int size, int margin) {
+  Eigen::Vector2d uv(0.5 * (camera.intrinsics.width - 1), 0.5 * (camera.intrinsics.height - 1));
+  if (!camera.project_world(p_world_tcp, &uv) || !uv.allFinite())
+    uv = Eigen::Vector2d(0.5 * (camera.intrinsics.width - 1), 0.5 * (camera.intrinsics.height - 1));
+  // Far outside the frame the window would only repeat the border: keep it touching the frame.
+  const double lim = 1e6;
+  const int u = static_cast<int>(std::lround(std::clamp(uv.x(), -lim, lim)));
+  const int v = static_cast<int>(std::lround(std::clamp(uv.y(), -lim, lim)));
+  const int half = size / 2;
+  const int ox = std::clamp(u - half, -size + 1, camera.intrinsics.width - 1) - margin;
+  const int oy = std::clamp(v - half, -size + 1, camera.intrinsics.height - 1) - margin;
+  return {ox, oy};
+}
+
+void cut_window(const cv::Mat3b& frame, cv::Point origin, int side, cv::Mat3b* out) {
+  if (frame.empty()) throw std::invalid_argument("tinyvla: empty frame");
+  out->create(side, side);
+  for (int y = 0; y < side; ++y) {
+    const cv::Vec3b* row = frame.ptr<cv::Vec3b>(std::clamp(origin.y + y, 0, frame.rows - 1));
+    cv::Vec3b* o = out->ptr<cv::Vec3b>(y);
+    for (int x = 0; x < side; ++x) o[x] = row[std::clamp(origin.x + x, 0, frame.cols - 1)];
+  }
+}
+
+std::array<float, 2> window_target(float x, float y, int width, int height, cv::Point origin, int side) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  if (!std::isfinite(x) || !std::isfinite(y)) return {nan, nan};
+  // Frame-normalised -> frame pixels (inverse of keypoint_xy_of_pixel) -> window pixels -> normalised.
+  const double u = (x + 1.0) * width / 2.0 - 0.5 - origin.x, v = (y + 1.0) * height / 2.0 - 0.5 - origin.y;
+  const double wx = keypoint_xy_of_pixel(u, side), wy = keypoint_xy_of_pixel(v, side);
+  if (std::abs(wx) > 1.0 || std::abs(wy) > 1.0) return {nan, nan};
+  return {static_cast<float>(wx), static_cast<float>(wy)};
+}
+
+bool same_camera(const projection::Camera& a, const projection::Camera& b) {
+  const auto& i = a.intrinsics;
+  const auto& j = b.intrinsics;
+  return i.width == j.width && i.height == j.height && std::abs(i.fx - j.fx) < 1e-6 && std::abs(i.fy - j.fy) < 1e-6 &&
+         std::abs(i.cx - j.cx) < 1e-6 && std::abs(i.cy - j.cy) < 1e-6 &&
+         (a.T_world_cam.translation() - b.T_world_cam.translation()).norm() < 1e-6 &&
+         (a.T_world_cam.linear() - b.T_world_cam.linear()).norm() < 1e-6;
+}
+
+nlohmann::json camera_to_json(const projection::Camera& c) {
+  const Eigen::Quaterniond q(c.T_world_cam.linear());
+  const Eigen::Vector3d p = c.T_world_cam.translation();
+  return {{"intrinsics",
+           {{"width", c.intrinsics.width}, {"height", c.intrinsics.height}, {"fx", c.intrinsics.fx},
+            {"fy", c.intrinsics.fy}, {"cx", c.intrinsics.cx}, {"cy", c.intrinsics.cy}}},
+          {"distortion",
+           {{"k1", c.distortion.k1}, {"k2", c.distortion.k2}, {"p1", c.distortion.p1}, {"p2", c.distortion.p2},
+            {"k3", c.distortion.k3}}},
+          {"T_world_cam", {{"p", {p.x(), p.y(), p.z()}}, {"q_wxyz", {q.w(), q.x(), q.y(), q.z()}}}}};
+}
+
+projection::Camera camera_from_json(const nlohmann::json& j, const std::string& where) {
+  projection::Camera camera;
+  try {
+    const auto& k = j.at("intrinsics");
+    camera.intrinsics = {k.at("width").get<int>(), k.at("height").get<int>(), k.at("fx").get<double>(),
+                         k.at("fy").get<double>(), k.at("cx").get<double>(), k.at("cy").get<double>()};
+    if (j.contains("distortion")) {
+      const auto& d = j["distortion"];
+      camera.distortion = {d.at("k1").get<double>(), d.at("k2").get<double>(), d.at("p1").get<double>(),
+                           d.at("p2").get<double>(), d.at("k3").get<double>()};
+    }
+    const auto& T = j.at("T_world_cam");
+    if (T.at("p").size() != 3 || T.at("q_wxyz").size() != 4)
+      throw std::invalid_argument(where + ".T_world_cam: expected {\"p\": [3], \"q_wxyz\": [4]}");
+    const Eigen::Quaterniond q(T["q_wxyz"][0].get<double>(), T["q_wxyz"][1].get<double>(),
+                               T["q_wxyz"][2].get<double>(), T["q_wxyz"][3].get<double>());
+    if (!std::isfinite(q.norm()) || q.norm() < 0.5)
+      throw std::invalid_argument(where + ".T_world_cam.q_wxyz: not a unit quaternion");
+    camera.T_world_cam.linear() = q.normalized().toRotationMatrix();
+    camera.T_world_cam.translation() =
+        Eigen::Vector3d(T["p"][0].get<double>(), T["p"][1].get<double>(), T["p"][2].get<double>());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(where + ": " + e.what());
+  }
+  if (const std::string e = projection::check_camera(camera, where); !e.empty()) throw std::invalid_argument(e);
+  return camera;
+}
+
 Proprio proprio_features(const Eigen::Isometry3d& T_world_tcp, double gripper_opening, policy::TaskStage stage) {
   const Eigen::Vector3d p = T_world_tcp.translation();
   const Eigen::Matrix3d R = T_world_tcp.linear();

@@ -36,8 +36,34 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   const int proprio_features = c.use_proprio ? 64 : 0;
   if (c.use_proprio) proprio_fc_ = register_module("proprio_fc", nn::Linear(kProprioDims, proprio_features));
   const int point_features = c.use_depth ? 3 * c.keypoints : 0;
-  fc1_ = register_module(
-      "fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim + point_features, c.hidden));
+  int fovea_features = 0;
+  if (c.fovea_size > 0) {
+    if (!c.use_proprio) throw std::invalid_argument("tinyvla: a fovea needs use_proprio (the TCP it is centred on)");
+    if (c.fovea_size < 16 || c.fovea_size % 2 != 0 || c.fovea_keypoints < 1)
+      throw std::invalid_argument("tinyvla: fovea_size " + std::to_string(c.fovea_size) +
+                                  " must be >= 16 and even, fovea_keypoints >= 1");
+    if (const std::string e = projection::check_camera(c.fovea_camera, "tinyvla: fovea_camera"); !e.empty())
+      throw std::invalid_argument(e);
+    // One stride-2 convolution, then full resolution: cells of 2 frame pixels (0.7 cm on the table).
+    nn::Sequential fe;
+    fe = conv_block(fe, 5, kFoveaChannels1, 5, 2);
+    fe = conv_block(fe, kFoveaChannels1, kFoveaChannels2, 3, 1);
+    fe = conv_block(fe, kFoveaChannels2, kFoveaChannels2, 3, 1);
+    fovea_encoder_ = register_module("fovea_encoder", fe);
+    fovea_keypoint_conv_ =
+        register_module("fovea_keypoint_conv", nn::Conv2d(nn::Conv2dOptions(kFoveaChannels2, c.fovea_keypoints, 1)));
+    const auto flin = torch::linspace(-1.0, 1.0, c.fovea_size);
+    const int64_t F = c.fovea_size;
+    fovea_coords_ = register_buffer(
+        "fovea_coords",
+        torch::stack({flin.view({1, -1}).expand({F, F}), flin.view({-1, 1}).expand({F, F})}).unsqueeze(0).contiguous());
+    fovea_features = 2 * c.fovea_keypoints + kFoveaChannels2;
+  }
+  // fc1's inputs, in this order (grow_weights appends columns): keypoints, pooled, text, proprio,
+  // depth points, fovea.
+  fc1_ = register_module("fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim +
+                                               point_features + fovea_features,
+                                           c.hidden));
   fc2_ = register_module("fc2", nn::Linear(c.hidden, c.hidden));
   to_mixture_ = register_module("to_mixture", nn::Linear(c.hidden, c.chunk * kActionDims * c.mixture_components * 3));
   // Components start at tanh(-1 .. 1) x kMeanRange: spread, so they do not all learn the same mode.
@@ -60,9 +86,22 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   }
 }
 
+namespace {
+// Spatial softmax: maps (B, K, H, W) -> log-attention (same shape) and expected positions kx, ky (B, K).
+torch::Tensor spatial_softmax(const torch::Tensor& maps, torch::Tensor* kx, torch::Tensor* ky) {
+  const int64_t B = maps.size(0), K = maps.size(1), H = maps.size(2), W = maps.size(3);
+  auto log_attention = torch::log_softmax(maps.view({B, K, H * W}), -1).view({B, K, H, W});
+  auto attention = log_attention.exp();
+  *kx = (attention.sum(2) * keypoint_cell_centres(W)).sum(-1);
+  *ky = (attention.sum(3) * keypoint_cell_centres(H)).sum(-1);
+  return log_attention;
+}
+}  // namespace
+
 torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::Tensor& depth_m,
-                                      const torch::Tensor& proprio, const torch::Tensor& words,
-                                      torch::Tensor* keypoint_log_maps) {
+                                      const torch::Tensor& fovea, const torch::Tensor& proprio,
+                                      const torch::Tensor& words, torch::Tensor* keypoint_log_maps,
+                                      torch::Tensor* fovea_log_maps) {
   // Depth enters the convolutions standardised around the tabletop's range (~0.6 .. 1.4 m away) and
   // the MLP as points scaled to ~unit range: kDepthCentreM +- kDepthScaleM.
   constexpr double kDepthCentreM = 1.0, kDepthScaleM = 0.25;
@@ -85,12 +124,10 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
   auto features = encoder_->forward(x);  // (B, C, H, W)
   const int64_t H = features.size(2), W = features.size(3);
   auto maps = keypoint_conv_->forward(features) * torch::exp(softmax_log_temperature_);
-  auto log_attention = torch::log_softmax(maps.view({B, config_.keypoints, H * W}), -1).view({B, config_.keypoints, H, W});
+  torch::Tensor kx, ky;  // (B, K)
+  auto log_attention = spatial_softmax(maps, &kx, &ky);
   if (keypoint_log_maps) *keypoint_log_maps = log_attention;
   auto attention = log_attention.exp();
-  const auto xs = keypoint_cell_centres(W), ys = keypoint_cell_centres(H);
-  auto kx = (attention.sum(2) * xs).sum(-1);  // (B, K)
-  auto ky = (attention.sum(3) * ys).sum(-1);
   keypoints_xy_ = torch::stack({kx, ky}, -1).detach();
   auto pooled = features.mean({2, 3});
   // Instruction: the mean of its word embeddings (padding excluded).
@@ -110,6 +147,19 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
     points_cam_ = p3.detach();
     const auto centre = torch::tensor({0.0f, 0.0f, static_cast<float>(kDepthCentreM)}).view({1, 1, 3});
     parts.push_back(((p3 - centre) / kDepthScaleM).flatten(1));
+  }
+  if (config_.fovea_size > 0) {
+    const int64_t F = config_.fovea_size;
+    if (!fovea.defined() || fovea.dim() != 4 || fovea.size(0) != B || fovea.size(1) != 3 || fovea.size(2) != F ||
+        fovea.size(3) != F)
+      throw std::invalid_argument("tinyvla: this network takes a fovea, (B, 3, " + std::to_string(F) + ", " +
+                                  std::to_string(F) + ") in [0, 1]");
+    auto ff = fovea_encoder_->forward(torch::cat({fovea, fovea_coords_.expand({B, 2, F, F})}, 1));
+    torch::Tensor fx, fy;
+    auto flog = spatial_softmax(fovea_keypoint_conv_->forward(ff), &fx, &fy);
+    if (fovea_log_maps) *fovea_log_maps = flog;
+    fovea_keypoints_xy_ = torch::stack({fx, fy}, -1).detach();
+    parts.insert(parts.end(), {fx, fy, ff.mean({2, 3})});
   }
   auto h = torch::relu(fc1_->forward(torch::cat(parts, 1)));
   h = torch::relu(fc2_->forward(h));

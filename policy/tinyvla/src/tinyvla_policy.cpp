@@ -20,6 +20,7 @@ TinyVlaPolicy::TinyVlaPolicy(Checkpoint checkpoint, TinyVlaPolicyOptions options
   const int S = checkpoint_.config.image_size;
   image_u8_ = torch::empty({1, 3, S, S}, torch::kUInt8);
   if (checkpoint_.config.use_depth) depth_ = torch::empty({1, 1, S, S}, torch::kFloat);
+  if (const int F = checkpoint_.config.fovea_size; F > 0) fovea_u8_ = torch::empty({1, 3, F, F}, torch::kUInt8);
 }
 
 policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, policy::Clock::time_point deadline) {
@@ -41,6 +42,14 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
                             ", the image is " + std::to_string(input.rgb_marked.cols) + "x" +
                             std::to_string(input.rgb_marked.rows));
   }
+  if (const int F = checkpoint_.config.fovea_size; F > 0) {
+    const auto& k = checkpoint_.config.fovea_camera.intrinsics;
+    if (input.rgb_marked.cols != k.width || input.rgb_marked.rows != k.height)
+      throw PolicyError(PolicyErrorCode::kInvalidArgument,
+                        "image: " + std::to_string(input.rgb_marked.cols) + "x" + std::to_string(input.rgb_marked.rows) +
+                            "; this tinyvla model's fovea is cut from its recording camera's " + std::to_string(k.width) +
+                            "x" + std::to_string(k.height) + " frames");
+  }
   const auto t0 = policy::Clock::now();
   std::lock_guard<std::mutex> lock(mutex_);
   if (policy::Clock::now() > deadline)
@@ -51,6 +60,12 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
   if (cfg.use_depth) {
     downsample_depth(input.depth_m, cfg.image_size, &small_depth_);
     put_depth(small_depth_, 0, depth_);
+  }
+  if (cfg.fovea_size > 0) {
+    // use_proprio is required with a fovea (the TCP it is centred on): checked by the constructor.
+    const cv::Point origin = fovea_origin(cfg.fovea_camera, input.robot->T_world_tcp.translation(), cfg.fovea_size, 0);
+    cut_window(input.rgb_marked, origin, cfg.fovea_size, &fovea_);
+    put_image(fovea_, 0, fovea_u8_);
   }
   Proprio raw{};
   if (input.robot) raw = proprio_features(input.robot->T_world_tcp, input.robot->gripper_opening, input.stage);
@@ -63,7 +78,8 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
     auto word_t = torch::from_blob(const_cast<int64_t*>(words.data()), {1, static_cast<int64_t>(words.size())},
                                    torch::kInt64)
                       .clone();
-    chunk_n = decode_expectation(checkpoint_.net->forward(to_float_image(image_u8_), depth_, proprio, word_t))[0];
+    const torch::Tensor fovea = cfg.fovea_size > 0 ? to_float_image(fovea_u8_) : torch::Tensor();
+    chunk_n = decode_expectation(checkpoint_.net->forward(to_float_image(image_u8_), depth_, fovea, proprio, word_t))[0];
   }
   std::vector<policy::Action> chunk(static_cast<std::size_t>(cfg.chunk));
   auto acc = chunk_n.accessor<float, 2>();

@@ -43,6 +43,13 @@ Trainer::Trainer(TinyVlaConfig config, LoadedDataset data, uint64_t seed)
     config_.tan_half_fov_x = data_.tan_half_fov_x;
     config_.tan_half_fov_y = data_.tan_half_fov_y;
   }
+  if (config_.fovea_size > 0) {
+    if (data_.fovea.size != config_.fovea_size || !data_.camera)
+      throw std::invalid_argument("tinyvla: a fovea network of " + std::to_string(config_.fovea_size) +
+                                  " px needs a dataset loaded with that fovea (load_dataset FoveaLoad), has " +
+                                  std::to_string(data_.fovea.size));
+    config_.fovea_camera = *data_.camera;
+  }
   normalizer_ = std::make_unique<policy::ActionNormalizer>(data_.statistics.at(data_.unnorm_key).action);
   net_ = TinyVlaNet(config_);
   rebuild_index();
@@ -71,17 +78,26 @@ void Trainer::add_episode(EpisodeFrames episode) {
     episode.keypoint_targets.assign(episode.images.size(), no_keypoint_targets());
   if (config_.use_depth && episode.depth.size() != episode.images.size())
     throw std::invalid_argument("tinyvla: an added episode without one depth frame per image, for a depth network");
+  if (config_.fovea_size > 0 && (episode.fovea.size() != episode.images.size() ||
+                                 episode.fovea_origin.size() != episode.images.size()))
+    throw std::invalid_argument("tinyvla: an added episode without one fovea window per image, for a fovea network");
+  const int window = config_.fovea_size + 2 * data_.fovea.margin;
+  for (const auto& w : episode.fovea)
+    if (w.rows != window || w.cols != window)
+      throw std::invalid_argument("tinyvla: an added episode's fovea windows are " + std::to_string(w.cols) +
+                                  " px, this dataset's " + std::to_string(window));
   episode.train = true;
   data_.episodes.push_back(std::move(episode));
   rebuild_index();
 }
 
-void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8,
-                         torch::Tensor& depth, torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets,
-                         torch::Tensor& marks) {
+void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& out) {
   const int64_t B = static_cast<int64_t>(batch.size());
-  const int S = config_.image_size, K = config_.chunk;
+  const int S = config_.image_size, K = config_.chunk, F = config_.fovea_size;
+  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks] = out;
   images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
+  fovea_u8 = F > 0 ? torch::empty({B, 3, F, F}, torch::kUInt8) : torch::Tensor();
+  fovea_marks = F > 0 ? torch::empty({B, 4}, torch::kFloat) : torch::Tensor();
   depth = config_.use_depth ? torch::empty({B, 1, S, S}, torch::kFloat) : torch::Tensor();
   proprio = torch::empty({B, kProprioDims}, torch::kFloat);
   words = torch::empty({B, static_cast<int64_t>(InstructionVocab::kMaxWords)}, torch::kInt64);
@@ -107,6 +123,26 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, torch::T
         ep.keypoint_targets.empty() ? no_keypoint_targets() : ep.keypoint_targets[static_cast<std::size_t>(t)];
     for (int i = 0; i < 2 * kKeypointTargets; ++i)
       m_acc[b][i] = m[static_cast<std::size_t>(i)] + 2.0f * float(i % 2 ? dy : dx) / float(S);
+    if (F > 0) {
+      // The window's own random shift: a sub-window of the stored one (margin pixels each side).
+      const int margin = data_.fovea.margin;
+      int ox = margin, oy = margin;
+      if (augment && margin > 0) {
+        std::uniform_int_distribution<int> s(0, 2 * margin);
+        ox = s(rng_);
+        oy = s(rng_);
+      }
+      const auto ti = static_cast<std::size_t>(t);
+      put_image(ep.fovea[ti](cv::Rect(ox, oy, F, F)), b, fovea_u8);
+      const cv::Point origin = ep.fovea_origin[ti] + cv::Point(ox, oy);
+      const auto& cam = config_.fovea_camera.intrinsics;
+      auto fm = fovea_marks.accessor<float, 2>();
+      for (int k = 0; k < 2; ++k) {
+        const auto w = window_target(m[2 * k], m[2 * k + 1], cam.width, cam.height, origin, F);
+        fm[b][2 * k] = w[0];
+        fm[b][2 * k + 1] = w[1];
+      }
+    }
     const Proprio p = proprio_.apply(ep.proprio[static_cast<std::size_t>(t)]);
     for (int i = 0; i < kProprioDims; ++i) p_acc[b][i] = p[i];
     const auto& w = words_[static_cast<std::size_t>(batch[b].episode)];
@@ -183,8 +219,9 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
       std::vector<Index> batch(order.begin() + static_cast<long>(i),
                                order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
-      torch::Tensor images_u8, depth, proprio, words, targets, marks;
-      fill_batch(batch, true, images_u8, depth, proprio, words, targets, marks);
+      Batch in;
+      fill_batch(batch, true, in);
+      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks] = in;
       auto images = to_float_image(images_u8);
       const int64_t B = images.size(0);
       std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
@@ -195,11 +232,15 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
       auto g = torch::from_blob(gain.data(), {B, 1, 1, 1}).clone();
       auto bi = torch::from_blob(bias.data(), {B, 1, 1, 1}).clone();
       images = ((images - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
-      torch::Tensor log_maps;
-      auto action_loss = loss_of(net_->forward(images, depth, proprio, words, &log_maps), targets, options.sigma_bins);
+      torch::Tensor fovea;  // the same brightness and contrast as its frame
+      if (fovea_u8.defined()) fovea = ((to_float_image(fovea_u8) - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
+      torch::Tensor log_maps, fovea_log_maps;
+      auto action_loss = loss_of(net_->forward(images, depth, fovea, proprio, words, &log_maps, &fovea_log_maps),
+                                 targets, options.sigma_bins);
       auto loss = action_loss;
       if (options.keypoint_weight > 0) {
         auto kl = mark_heatmap_loss(log_maps, marks);
+        if (fovea.defined()) kl = kl + mark_heatmap_loss(fovea_log_maps, fovea_marks);
         keypoint_sum += kl.item<double>();
         loss = loss + options.keypoint_weight * kl;
       }
@@ -271,6 +312,8 @@ EpochRecord Trainer::validate() {
   }
   double loss_sum = 0, sum[3] = {0, 0, 0}, mark_sum[kKeypointTargets] = {};
   long loss_n = 0, count[3] = {0, 0, 0}, mark_n[kKeypointTargets] = {};
+  double fovea_sum = 0;
+  long fovea_n = 0;
   const std::size_t B = 128;
   for (std::size_t i = 0; i < items.size(); i += B) {
     std::vector<Index> batch;
@@ -279,9 +322,11 @@ EpochRecord Trainer::validate() {
       if (items[j].kind == kPlain) plain.push_back(static_cast<int64_t>(batch.size()));
       batch.push_back(items[j].index);
     }
-    torch::Tensor images_u8, depth, proprio, words, targets, marks;
-    fill_batch(batch, false, images_u8, depth, proprio, words, targets, marks);
-    auto logits = net_->forward(to_float_image(images_u8), depth, proprio, words);
+    Batch in;
+    fill_batch(batch, false, in);
+    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks] = in;
+    auto logits = net_->forward(to_float_image(images_u8), depth,
+                                fovea_u8.defined() ? to_float_image(fovea_u8) : torch::Tensor(), proprio, words);
     const torch::Tensor keypoints_xy = net_->last_keypoints();
     const torch::Tensor decoded = decode_expectation(logits);  // (b, K, 7) normalised
     auto pa = decoded.accessor<float, 3>();
@@ -306,6 +351,16 @@ EpochRecord Trainer::validate() {
         mark_sum[k] += std::hypot(ka[bj][k][0] - ma[bj][2 * k], ka[bj][k][1] - ma[bj][2 * k + 1]) * config_.image_size / 2.0;
         ++mark_n[k];
       }
+      if (fovea_marks.defined()) {
+        // Window-normalised units -> pixels of the full frame (the window is cut 1:1): x (F / 2).
+        auto fa = net_->last_fovea_keypoints().accessor<float, 3>();
+        auto fm = fovea_marks.accessor<float, 2>();
+        const auto bj = static_cast<int64_t>(j);
+        if (std::isfinite(fm[bj][0])) {
+          fovea_sum += std::hypot(fa[bj][0][0] - fm[bj][0], fa[bj][0][1] - fm[bj][1]) * config_.fovea_size / 2.0;
+          ++fovea_n;
+        }
+      }
     }
     if (!plain.empty()) {
       auto sel = torch::tensor(plain);
@@ -321,21 +376,36 @@ EpochRecord Trainer::validate() {
   if (mark_n[0]) r.grasp_mark_error_px = mark_sum[0] / double(mark_n[0]);
   if (mark_n[1]) r.place_mark_error_px = mark_sum[1] / double(mark_n[1]);
   if (mark_n[2]) r.tcp_keypoint_error_px = mark_sum[2] / double(mark_n[2]);
+  if (fovea_n) r.fovea_grasp_mark_error_px = fovea_sum / double(fovea_n);
   return r;
 }
 
 void Trainer::load_weights(const Checkpoint& ck) {
-  const auto mine = config_to_json(config_), theirs = config_to_json(ck.config);
+  auto mine = config_to_json(config_), theirs = config_to_json(ck.config);
+  // Cameras compare within a tolerance (JSON round trips), the rest exactly.
+  if (config_.fovea_size > 0 && ck.config.fovea_size > 0) {
+    if (!same_camera(config_.fovea_camera, ck.config.fovea_camera))
+      throw std::invalid_argument("--init: the checkpoint's fovea was trained with another camera than this dataset's");
+    mine["fovea"].erase("camera");
+    theirs["fovea"].erase("camera");
+  }
   if (mine == theirs) {
     copy_weights(ck.net, net_);
     return;
   }
   // A network without depth grows into this one with it: the new input channel and the 3D keypoints'
   // columns start at zero, so training starts from exactly the checkpoint's function.
-  auto without_depth = mine;
-  without_depth.erase("use_depth");
-  without_depth.erase("tan_half_fov");
-  if (config_.use_depth && !ck.config.use_depth && without_depth == theirs) {
+  // Likewise one without a fovea into one with it (the fovea encoder starts fresh, its fc1 columns at
+  // zero), or both.
+  auto grown = mine;
+  const bool depth_added = config_.use_depth && !ck.config.use_depth;
+  const bool fovea_added = config_.fovea_size > 0 && ck.config.fovea_size == 0;
+  if (depth_added) {
+    grown.erase("use_depth");
+    grown.erase("tan_half_fov");
+  }
+  if (fovea_added) grown.erase("fovea");
+  if ((depth_added || fovea_added) && grown == theirs) {
     grow_weights(ck.net, net_);
     return;
   }

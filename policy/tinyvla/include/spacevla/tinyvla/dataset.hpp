@@ -18,6 +18,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -44,6 +45,18 @@ struct EpisodeFrames {
   std::vector<KeypointTargets> keypoint_targets;  // per step; NaN where the dataset has no annotations
   std::vector<DepthMm> depth;          // loaded with depth: image_size², one per image (features.hpp)
   double tan_half_fov_x = 0, tan_half_fov_y = 0;  // of the first frame's camera (annotations.json); 0 unknown
+  std::optional<projection::Camera> camera;        // the first frame's (annotations.json); none: unknown
+  // Loaded with a fovea (FoveaLoad): per image, the (size + 2 margin)² window of the full frame around
+  // the TCP's image and its top-left pixel there (features.hpp fovea_origin / cut_window).
+  std::vector<cv::Mat3b> fovea;
+  std::vector<cv::Point> fovea_origin;
+};
+
+// What load_dataset cuts around the TCP (model.hpp fovea_size): windows of size + 2 margin pixels, the
+// margin being the training's random-shift room. size 0: none.
+struct FoveaLoad {
+  int size = 0;
+  int margin = 0;
 };
 
 struct LoadedDataset {
@@ -54,6 +67,8 @@ struct LoadedDataset {
   std::vector<EpisodeFrames> episodes;
   bool depth = false;                           // every episode's depth frames are loaded
   double tan_half_fov_x = 0, tan_half_fov_y = 0;  // the recording camera's, the same in every episode
+  std::optional<projection::Camera> camera;        // the first episode's (with a fovea: every episode's)
+  FoveaLoad fovea;                                 // every episode's fovea windows are loaded so
   std::size_t frames(bool train) const;
 };
 
@@ -61,7 +76,10 @@ struct LoadedDataset {
 // episode (may be empty). threads: PNG decoding in parallel. depth: also each step's frames/depth/
 // PNG (collect --depth; a DatasetError naming the file where one is missing) and the camera's field
 // of view from annotations.json (required then, and the same in every episode).
+// fovea: also each frame's window around the TCP's image (annotations.json's camera, required then,
+// the same in every episode, its size the frames').
 LoadedDataset load_dataset(const std::string& root, int image_size, int threads,
-                           const std::function<void(int, int)>& progress = {}, bool depth = false);
+                           const std::function<void(int, int)>& progress = {}, bool depth = false,
+                           FoveaLoad fovea = {});
 
 }  // namespace spacevla::tinyvla

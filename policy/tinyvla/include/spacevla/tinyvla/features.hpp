@@ -14,6 +14,7 @@
 
 #include <array>
 #include <nlohmann/json_fwd.hpp>
+#include <string>
 
 #include "spacevla/policy/policy_input.hpp"
 #include "spacevla/projection/camera.hpp"
@@ -47,6 +48,26 @@ inline constexpr float kFarDepthM = 3.0f;  // past the tabletop scene's far wall
 using DepthMm = cv::Mat_<uint16_t>;
 // `depth_m` (any size, metres) -> `out` image_size² millimetres (see above). Reuses out's buffer.
 void downsample_depth(const cv::Mat1f& depth_m, int image_size, DepthMm* out);
+
+// The fovea (model.hpp fovea_size): the top-left pixel of the size² window centred, to the nearest
+// pixel, on the image of p_world_tcp through `camera`, widened by `margin` pixels on each side (room for
+// random shifts while training; 0 when acting). A point behind the camera centres it on the frame.
+cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp, int size, int margin);
+// The side² pixels of `frame` from `origin` into `out` (reusing its buffer); pixels beyond the frame
+// repeat its border, as the random shifts do.
+void cut_window(const cv::Mat3b& frame, cv::Point origin, int side, cv::Mat3b* out);
+// A window target: frame-normalised keypoint coordinates (KeypointTargets, of a width x height frame)
+// -> the same point in a side² window at `origin`, window-normalised; NaN stays NaN, and a point
+// outside the window becomes NaN (the window does not show it).
+std::array<float, 2> window_target(float x, float y, int width, int height, cv::Point origin, int side);
+
+// A camera as JSON ({"intrinsics": {width, height, fx, fy, cx, cy}, "distortion": {k1, k2, p1, p2, k3},
+// "T_world_cam": {"p": [3], "q_wxyz": [4]}}: collect's annotations.json form) and back;
+// camera_from_json throws std::invalid_argument naming the field under `where`.
+nlohmann::json camera_to_json(const projection::Camera& camera);
+// The same camera to well under a pixel (1e-6 in every number; JSON round trips differ in the last bits).
+bool same_camera(const projection::Camera& a, const projection::Camera& b);
+projection::Camera camera_from_json(const nlohmann::json& j, const std::string& where);
 
 Proprio proprio_features(const Eigen::Isometry3d& T_world_tcp, double gripper_opening, policy::TaskStage stage);
 

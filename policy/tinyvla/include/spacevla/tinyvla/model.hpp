@@ -33,11 +33,20 @@
 //     0.5 cm off across the ray and its depth along it is guessed from appearance, which is where the
 //     policy's last centimetre went (docs/DESIGN.md §3). With the point, "TCP minus target" is linear in
 //     the features (the camera-to-world map of a static camera is one rigid transform).
+//   * With fovea_size, a second, smaller encoder sees a fovea_size² window of the full-resolution frame
+//     centred on the TCP's image (features.hpp cut_fovea: the measured TCP position projected through
+//     the recording camera). Why: at 128² a pixel is 0.65 cm on the table and the TCP's keypoint sat
+//     1.2 cm off, while the grasp needs ~4 mm; the window keeps the frame's own 0.37 cm pixels where the
+//     fingers meet the mark, and its centre is the TCP exactly, so "where is the mark relative to the
+//     gripper" is read off the window instead of inferred across the whole table. Its keypoints 0 / 1
+//     may be supervised onto the grasp / place mark (in window coordinates), like the main ones.
 #pragma once
 
 #include <torch/torch.h>
 
 #include <cstdint>
+
+#include "spacevla/projection/camera.hpp"
 
 namespace spacevla::tinyvla {
 
@@ -64,7 +73,16 @@ struct TinyVlaConfig {
   // (width / (2 fx), height / (2 fy)); a policy so trained assumes that camera at run time.
   bool use_depth = false;
   double tan_half_fov_x = 0, tan_half_fov_y = 0;
+  // The TCP-centred fovea (above): 0 = none; else the window's side in pixels of the recording camera's
+  // frame (fed at that size: no resampling), its keypoints, and that camera (its intrinsics give the frame
+  // size a policy so trained requires; its pose, where the TCP appears: a static camera).
+  int fovea_size = 0;
+  int fovea_keypoints = 16;
+  projection::Camera fovea_camera;
 };
+
+// Channels of the fovea encoder's three convolutions (fixed: the window is small).
+inline constexpr int kFoveaChannels1 = 16, kFoveaChannels2 = 32;
 
 class TinyVlaNetImpl : public torch::nn::Module {
  public:
@@ -82,7 +100,15 @@ class TinyVlaNetImpl : public torch::nn::Module {
   // already kFarDepthM), which a use_depth network requires (std::invalid_argument without it) and
   // any other ignores.
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& depth_m, const torch::Tensor& proprio,
-                        const torch::Tensor& words, torch::Tensor* keypoint_log_maps = nullptr);
+                        const torch::Tensor& words, torch::Tensor* keypoint_log_maps = nullptr) {
+    return forward(images, depth_m, torch::Tensor(), proprio, words, keypoint_log_maps);
+  }
+  // The same with the fovea, float (B, 3, F, F) in [0, 1], F = fovea_size, which a fovea network
+  // requires (std::invalid_argument without it) and any other ignores. `fovea_log_maps` receives its
+  // keypoints' log-softmax maps (B, fovea_keypoints, F/2, F/2).
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& depth_m, const torch::Tensor& fovea,
+                        const torch::Tensor& proprio, const torch::Tensor& words,
+                        torch::Tensor* keypoint_log_maps = nullptr, torch::Tensor* fovea_log_maps = nullptr);
 
   // The spatial-softmax keypoints of the last forward(), detached: (B, keypoints, 2) in image-normalised
   // coordinates (keypoint_xy_of_pixel), for pictures of what the network attends to.
@@ -90,6 +116,9 @@ class TinyVlaNetImpl : public torch::nn::Module {
   // use_depth: each keypoint's 3D point of the last forward(), detached: (B, keypoints, 3), metres in
   // the camera frame (x right, y down, z along the optical axis).
   const torch::Tensor& last_points_cam() const { return points_cam_; }
+  // fovea_size: the fovea's keypoints of the last forward(), detached: (B, fovea_keypoints, 2),
+  // normalised coordinates of the window.
+  const torch::Tensor& last_fovea_keypoints() const { return fovea_keypoints_xy_; }
   const TinyVlaConfig& config() const { return config_; }
 
  private:
@@ -102,8 +131,12 @@ class TinyVlaNetImpl : public torch::nn::Module {
   torch::Tensor mean_offsets_;               // (mixture_components,): spreads the components' initial means
   torch::Tensor coords_;                     // (1, 2, S, S) CoordConv channels
   torch::Tensor rays_;                       // use_depth: (1, 2, S, S) x / z and y / z of each pixel's ray
+  torch::nn::Sequential fovea_encoder_{nullptr};
+  torch::nn::Conv2d fovea_keypoint_conv_{nullptr};
+  torch::Tensor fovea_coords_;               // (1, 2, F, F) CoordConv channels of the window
   torch::Tensor keypoints_xy_;
   torch::Tensor points_cam_;
+  torch::Tensor fovea_keypoints_xy_;
 };
 TORCH_MODULE(TinyVlaNet);
 

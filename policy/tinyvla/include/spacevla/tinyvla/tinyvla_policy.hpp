@@ -61,6 +61,8 @@ class TinyVlaPolicy : public policy::Policy {
   torch::Tensor image_u8_;
   DepthMm small_depth_;
   torch::Tensor depth_;  // (1, 1, S, S) metres; undefined for a network without depth
+  cv::Mat3b fovea_;
+  torch::Tensor fovea_u8_;  // (1, 3, F, F); undefined for a network without a fovea
 };
 
 }  // namespace spacevla::tinyvla

@@ -56,6 +56,7 @@ struct EpochRecord {
   double grasp_error_cm = 0, place_error_cm = 0;
   double grasp_mark_error_px = -1, place_mark_error_px = -1;  // -1: no val frame shows that mark
   double tcp_keypoint_error_px = -1;
+  double fovea_grasp_mark_error_px = -1;  // the fovea's keypoint 0 to the grasp mark, frame pixels; -1: none
   double samples_per_s = 0;
   double elapsed_s = 0;  // since the trainer was made
   double learning_rate = 0;
@@ -115,9 +116,12 @@ class Trainer {
     int step;
   };
   void rebuild_index();
-  // depth: undefined unless the network takes it.
-  void fill_batch(const std::vector<Index>& batch, bool augment, torch::Tensor& images_u8, torch::Tensor& depth,
-                  torch::Tensor& proprio, torch::Tensor& words, torch::Tensor& targets, torch::Tensor& marks);
+  struct Batch {
+    torch::Tensor images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks;
+  };
+  // depth, fovea_u8 and fovea_marks ((B, 4): grasp and place mark in window coordinates): undefined
+  // unless the network takes them.
+  void fill_batch(const std::vector<Index>& batch, bool augment, Batch& out);
   torch::Tensor loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
 
 
