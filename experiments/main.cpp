@@ -171,6 +171,10 @@ int main(int argc, char** argv) {
   train_cmd->add_flag("--depth", train.model.use_depth,
                       "also feed the depth (a dataset from collect --depth): a sixth input channel and a 3D point per "
                       "keypoint; with --init from a checkpoint without depth, its weights grow into the new network");
+  train_cmd->add_option("--gripper-change-weight", train.train.gripper_change_weight,
+                        "weight of the gripper's loss where its label differs from the gripper's state (the start of "
+                        "a close or a release; 1: like every other frame)")
+      ->capture_default_str();
   train_cmd->add_option("--fovea", train.model.fovea_size,
                         "also feed a window of this many full-frame pixels around the TCP's image (the measured TCP "
                         "projected through the recording camera; 0: none, 64 is about 25 cm on the table) to a second "

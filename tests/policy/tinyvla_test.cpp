@@ -12,6 +12,7 @@
 
 #include "spacevla/policy/action_tokenizer.hpp"
 #include "spacevla/tinyvla/checkpoint.hpp"
+#include "spacevla/tinyvla/tensors.hpp"
 #include "spacevla/tinyvla/tinyvla_policy.hpp"
 #include "spacevla/tinyvla/trainer.hpp"
 #include "tinyvla_fixtures.hpp"
@@ -174,6 +175,63 @@ TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
   EXPECT_GT(before, 4.0);
   EXPECT_LT(after.grasp_mark_error_px, 1.5) << "before " << before;
   EXPECT_EQ(after.place_mark_error_px, -1);  // no frame shows a place mark
+}
+
+// --gripper-change-weight: where the same state (gripper open) is labelled "open" 3 times in 4 and
+// "close" once, the plain loss's best gripper is 0.75 open; with the close-from-open labels weighted
+// 8x it is 3 / (3 + 8) = 0.27, so the snapped command flips to "close". The weight moves exactly the
+// frames whose label changes the gripper's state.
+TEST(TinyVlaTrainer, GripperChangeWeightMovesTheCloseDecision) {
+  auto decoded_gripper = [](double weight) {
+    LoadedDataset data;
+    data.unnorm_key = "test_key";
+    data.statistics_json = statistics_json("test_key");
+    data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+    for (int e = 0; e < 8; ++e) {
+      EpisodeFrames ep;
+      ep.name = "synthetic-" + std::to_string(e);
+      ep.instruction = "Pick up the object by the green region";
+      ep.train = e < 7;
+      for (int t = 0; t < 40; ++t) {
+        ep.images.push_back(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)));
+        Proprio p{};
+        p[kProprioGripper] = 1.0f;  // open in every frame
+        ep.proprio.push_back(p);
+        ep.labels.push_back(policy::Action{0, 0, 0, 0, 0, 0, t % 4 == 0 ? 0.0 : 1.0});
+        ep.stages.push_back(policy::TaskStage::kPreGrasp);
+        ep.keypoint_targets.push_back(no_keypoint_targets());
+      }
+      data.episodes.push_back(std::move(ep));
+    }
+    Trainer trainer(small_checkpoint().config, std::move(data), 5);
+    TrainOptions o;
+    o.epochs = 15;
+    o.batch = 32;
+    o.learning_rate = 3e-3;
+    o.final_learning_rate = 1e-3;
+    o.keypoint_weight = 0;
+    o.shift_px = 0;
+    o.gripper_change_weight = weight;
+    trainer.train(o);
+    trainer.net()->eval();
+    torch::NoGradGuard no_grad;
+    // The training frames' exact input.
+    auto image_u8 = torch::empty({1, 3, 32, 32}, torch::kUInt8);
+    put_image(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)), 0, image_u8);
+    Proprio raw{};
+    raw[kProprioGripper] = 1.0f;
+    Proprio n = trainer.checkpoint().proprio.apply(raw);
+    auto words = trainer.checkpoint().vocab.encode("Pick up the object by the green region");
+    const auto logits = trainer.net()->forward(
+        to_float_image(image_u8), torch::from_blob(n.data(), {1, kProprioDims}).clone(),
+        torch::from_blob(words.data(), {1, static_cast<int64_t>(words.size())}, torch::kInt64).clone());
+    return decode_expectation(logits)[0][0][policy::kGripper].item<float>();
+  };
+  const float plain = decoded_gripper(1.0), weighted = decoded_gripper(8.0);
+  std::printf("decoded gripper: plain %.3f, change-weighted %.3f\n", plain, weighted);
+  EXPECT_NEAR(plain, 0.75f, 0.12f);
+  EXPECT_NEAR(weighted, 3.0f / 11.0f, 0.12f);
+  EXPECT_LT(weighted, 0.5f);  // snapped: close
 }
 
 TEST(InstructionVocab, WordsUnknownWordsAndRoundTrip) {

@@ -127,7 +127,7 @@ Proprio proprio_features(const Eigen::Isometry3d& T_world_tcp, double gripper_op
     f[3 + i] = static_cast<float>(R(i, 0));
     f[6 + i] = static_cast<float>(R(i, 1));
   }
-  f[9] = static_cast<float>(std::clamp(gripper_opening, 0.0, 1.0));
+  f[kProprioGripper] = static_cast<float>(std::clamp(gripper_opening, 0.0, 1.0));
   f[10] = stage == policy::TaskStage::kPostGrasp ? 1.0f : 0.0f;
   return f;
 }

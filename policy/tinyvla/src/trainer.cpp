@@ -94,7 +94,7 @@ void Trainer::add_episode(EpisodeFrames episode) {
 void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& out) {
   const int64_t B = static_cast<int64_t>(batch.size());
   const int S = config_.image_size, K = config_.chunk, F = config_.fovea_size;
-  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks] = out;
+  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change] = out;
   images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
   fovea_u8 = F > 0 ? torch::empty({B, 3, F, F}, torch::kUInt8) : torch::Tensor();
   fovea_marks = F > 0 ? torch::empty({B, 4}, torch::kFloat) : torch::Tensor();
@@ -103,6 +103,8 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
   words = torch::empty({B, static_cast<int64_t>(InstructionVocab::kMaxWords)}, torch::kInt64);
   targets = torch::empty({B, K, kActionDims}, torch::kFloat);
   marks = torch::empty({B, 2 * kKeypointTargets}, torch::kFloat);
+  gripper_change = torch::zeros({B, K}, torch::kFloat);
+  auto g_acc = gripper_change.accessor<float, 2>();
   auto m_acc = marks.accessor<float, 2>();
   auto p_acc = proprio.accessor<float, 2>();
   auto w_acc = words.accessor<int64_t, 2>();
@@ -150,15 +152,21 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
     const auto& labels = normalized_labels_[static_cast<std::size_t>(batch[b].episode)];
     for (int k = 0; k < K; ++k) {
       // Past the episode's end the last label repeats (the expert's final "hold, open" step).
-      const auto& a = labels[std::min<std::size_t>(static_cast<std::size_t>(t + k), labels.size() - 1)];
+      const std::size_t tk = std::min<std::size_t>(static_cast<std::size_t>(t + k), labels.size() - 1);
+      const auto& a = labels[tk];
       for (int d = 0; d < kActionDims; ++d) t_acc[b][k][d] = static_cast<float>(a[static_cast<std::size_t>(d)]);
+      // The gripper is not normalised: the raw label against the raw opening of this frame.
+      const bool label_open = ep.labels[tk][policy::kGripper] >= 0.5;
+      const bool state_open = ep.proprio[static_cast<std::size_t>(t)][kProprioGripper] >= 0.5f;
+      g_acc[b][k] = label_open != state_open ? 1.0f : 0.0f;
     }
   }
 }
 
-torch::Tensor Trainer::loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const {
+torch::Tensor Trainer::cross_entropy(const torch::Tensor& logits, const torch::Tensor& targets,
+                                     double sigma_bins) const {
   const auto soft = gaussian_bin_targets(targets, sigma_bins);
-  return -(soft * torch::log_softmax(logits, -1)).sum(-1).mean();
+  return -(soft * torch::log_softmax(logits, -1)).sum(-1);
 }
 
 torch::Tensor mark_heatmap_loss(const torch::Tensor& log_maps, const torch::Tensor& marks, double sigma_cells) {
@@ -221,7 +229,7 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
                                order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
       Batch in;
       fill_batch(batch, true, in);
-      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks] = in;
+      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change] = in;
       auto images = to_float_image(images_u8);
       const int64_t B = images.size(0);
       std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
@@ -235,9 +243,15 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
       torch::Tensor fovea;  // the same brightness and contrast as its frame
       if (fovea_u8.defined()) fovea = ((to_float_image(fovea_u8) - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
       torch::Tensor log_maps, fovea_log_maps;
-      auto action_loss = loss_of(net_->forward(images, depth, fovea, proprio, words, &log_maps, &fovea_log_maps),
-                                 targets, options.sigma_bins);
+      const auto ce = cross_entropy(net_->forward(images, depth, fovea, proprio, words, &log_maps, &fovea_log_maps),
+                                    targets, options.sigma_bins);  // (B, K, 7)
+      auto action_loss = ce.mean();
       auto loss = action_loss;
+      if (options.gripper_change_weight != 1.0) {
+        // Only the gripper's term changes: (w - 1) x its cross-entropy where the label changes the state.
+        const auto extra = (options.gripper_change_weight - 1.0) * gripper_change * ce.select(2, policy::kGripper);
+        loss = loss + extra.sum() / double(ce.numel());
+      }
       if (options.keypoint_weight > 0) {
         auto kl = mark_heatmap_loss(log_maps, marks);
         if (fovea.defined()) kl = kl + mark_heatmap_loss(fovea_log_maps, fovea_marks);
@@ -324,7 +338,7 @@ EpochRecord Trainer::validate() {
     }
     Batch in;
     fill_batch(batch, false, in);
-    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks] = in;
+    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change] = in;
     auto logits = net_->forward(to_float_image(images_u8), depth,
                                 fovea_u8.defined() ? to_float_image(fovea_u8) : torch::Tensor(), proprio, words);
     const torch::Tensor keypoints_xy = net_->last_keypoints();

@@ -42,6 +42,11 @@ struct TrainOptions {
   double brightness = 0.05;   // additive, in [0, 1] intensity units, uniform +-
   double contrast = 0.1;      // multiplicative, uniform 1 +-
   double sigma_bins = 1.5;    // target smoothing
+  // Weight of the gripper's loss where its label differs from the gripper's state (open but told to
+  // close, or closed and told to open; any chunk step). Why: the decision to start closing is one
+  // frame per demonstration among ~120, and a policy at the grasp pose that never closes is what the
+  // traces show (docs/DESIGN.md §3). 1: every frame alike.
+  double gripper_change_weight = 1.0;
   int val_stride = 2;
   uint64_t seed = 0;
 };
@@ -118,11 +123,16 @@ class Trainer {
   void rebuild_index();
   struct Batch {
     torch::Tensor images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks;
+    torch::Tensor gripper_change;  // (B, chunk) 1 where the label's gripper differs from the state's, else 0
   };
   // depth, fovea_u8 and fovea_marks ((B, 4): grasp and place mark in window coordinates): undefined
   // unless the network takes them.
   void fill_batch(const std::vector<Index>& batch, bool augment, Batch& out);
-  torch::Tensor loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
+  // The soft cross-entropy of every (sample, chunk step, dimension): (B, chunk, 7).
+  torch::Tensor cross_entropy(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
+  torch::Tensor loss_of(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const {
+    return cross_entropy(logits, targets, sigma_bins).mean();
+  }
 
 
   TinyVlaConfig config_;
