@@ -229,9 +229,11 @@ TEST(TinyVlaTrainer, GripperChangeWeightMovesTheCloseDecision) {
   };
   const float plain = decoded_gripper(1.0), weighted = decoded_gripper(8.0);
   std::printf("decoded gripper: plain %.3f, change-weighted %.3f\n", plain, weighted);
-  EXPECT_NEAR(plain, 0.75f, 0.12f);
-  EXPECT_NEAR(weighted, 3.0f / 11.0f, 0.12f);
-  EXPECT_LT(weighted, 0.5f);  // snapped: close
+  // 15 epochs get near the optima (measured: 0.64 and 0.24); the asserts are their sides of the
+  // 0.5 snap, with room for another CPU's float kernels.
+  EXPECT_GT(plain, 0.55f);     // snapped: open
+  EXPECT_LT(weighted, 0.40f);  // snapped: close
+  EXPECT_GT(plain - weighted, 0.25f);
 }
 
 TEST(InstructionVocab, WordsUnknownWordsAndRoundTrip) {

@@ -62,7 +62,7 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
     put_depth(small_depth_, 0, depth_);
   }
   if (cfg.fovea_size > 0) {
-    // use_proprio is required with a fovea (the TCP it is centred on): checked by the constructor.
+    // A fovea network has use_proprio (its constructor insists), so `robot` was checked above.
     const cv::Point origin = fovea_origin(cfg.fovea_camera, input.robot->T_world_tcp.translation(), cfg.fovea_size, 0);
     cut_window(input.rgb_marked, origin, cfg.fovea_size, &fovea_);
     put_image(fovea_, 0, fovea_u8_);

@@ -2,13 +2,17 @@
 // planned steps (the epoch count or the wall-clock budget, whichever ends first), soft cross-entropy
 // against Gaussian-smoothed bin targets for every (chunk step, dimension), plus keypoint_weight x a
 // heatmap cross-entropy that puts keypoints 0 / 1 / 2 on the grasp mark, the place mark and the TCP
-// (features.hpp KeypointTargets; mark_heatmap_loss), random-shift (±shift_px,
+// (features.hpp KeypointTargets; mark_heatmap_loss) and, for a fovea network, the same loss putting the
+// fovea's keypoints 0 / 1 on the marks in window coordinates (train_keypoint_loss is their sum), the
+// gripper's term weighted gripper_change_weight x where the label changes the gripper's state,
+// random-shift (±shift_px,
 // border replicated) and mild brightness / contrast augmentation (no hue jitter: it would confuse the
 // green and blue marks), per-epoch validation on the val split:
 //   * val_loss: the same loss on every val_stride-th val frame;
 //   * translation_error_cm: mean 100 ||dp_pred - dp_label|| of the next step (chunk[0], offline);
 //   * grasp_mark_error_px / place_mark_error_px / tcp_keypoint_error_px: keypoint 0 / 1 / 2 to its
 //     target (KeypointTargets), pixels at the input size (when the data has annotations);
+//     fovea_grasp_mark_error_px: the fovea's keypoint 0 to the grasp mark, pixels of the full frame;
 //   * grasp_error_cm / place_error_cm: the paper's event-level action error (docs/DESIGN.md §7), the
 //     same at each val episode's grasp event (the first step whose label closes the gripper) and place
 //     event (the first later step whose label opens it).
