@@ -71,6 +71,18 @@ ex::TrainCommandOptions small_train(const std::string& out) {
   return t;
 }
 
+// One epoch from the checkpoint of a plain network trained one epoch (`plain`, removed by the
+// caller): what a grown network (depth, fovea) starts from.
+ex::TrainCommandOptions one_epoch_grown(const std::string& name, ex::TrainCommandOptions* plain) {
+  *plain = small_train("plain_" + name);
+  plain->train.epochs = 1;
+  EXPECT_EQ(ex::run_train(*plain), 0);
+  ex::TrainCommandOptions t = small_train(name);
+  t.train.epochs = 1;
+  t.init_dir = (fs::path(plain->out_dir) / "best").string();
+  return t;
+}
+
 }  // namespace
 
 TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
@@ -194,13 +206,9 @@ TEST(Train, DaggerRoundAddsExpertLabelledFrames) {
 // rendered depth in closed loop (PolicySource asks wants_depth()); a dataset without a depth frame is
 // named.
 TEST(Train, WithDepthGrowsFromACheckpointAndActsOnTheRenderedDepth) {
-  ex::TrainCommandOptions plain = small_train("plain");
-  plain.train.epochs = 1;
-  ASSERT_EQ(ex::run_train(plain), 0);
-  ex::TrainCommandOptions t = small_train("depth");
-  t.train.epochs = 1;
+  ex::TrainCommandOptions plain;
+  ex::TrainCommandOptions t = one_epoch_grown("depth", &plain);
   t.model.use_depth = true;
-  t.init_dir = (fs::path(plain.out_dir) / "best").string();
   ASSERT_EQ(ex::run_train(t), 0);
   const auto ck = spacevla::tinyvla::load_checkpoint((fs::path(t.out_dir) / "best").string());
   EXPECT_TRUE(ck.config.use_depth);
@@ -232,16 +240,12 @@ TEST(Train, WithDepthGrowsFromACheckpointAndActsOnTheRenderedDepth) {
 }
 
 // train --fovea --init (a network without a fovea grows into one with it): the checkpoint records
-// the recording camera, the window's keypoint finds the grasp mark (its error is recorded), the policy
+// the recording camera, the window's grasp-keypoint error is recorded every epoch, the policy
 // acts in closed loop on the frames the simulator renders, and a DAgger round cuts its windows too.
 TEST(Train, WithAFoveaGrowsFromACheckpointActsAndRunsDagger) {
-  ex::TrainCommandOptions plain = small_train("plain_fovea");
-  plain.train.epochs = 1;
-  ASSERT_EQ(ex::run_train(plain), 0);
-  ex::TrainCommandOptions t = small_train("fovea");
-  t.train.epochs = 1;
+  ex::TrainCommandOptions plain;
+  ex::TrainCommandOptions t = one_epoch_grown("fovea", &plain);
   t.model.fovea_size = 16;
-  t.init_dir = (fs::path(plain.out_dir) / "best").string();
   t.dagger_rounds = 1;
   t.dagger_episodes = 1;
   t.dagger_epochs = 1;
