@@ -212,6 +212,27 @@ Matrix3d ScriptedExpert::grasp_rotation(const Isometry3d& T_world_grasp) const {
   return R;
 }
 
+Matrix3d ScriptedExpert::side_tilt_goal(Matrix3d* R_grasp, double radial_rad, const Matrix3d& R_now) {
+  Matrix3d& R = *R_grasp;
+  const double target = std::atan2(R(1, 2), R(0, 2));
+  const double delta = std::remainder(target - (radial_rad + cfg_.side_tilt_rad), 2 * kPi);
+  const Matrix3d R_turn = Eigen::AngleAxisd(-delta, Vector3d::UnitZ()).toRotationMatrix();
+  // The pads are symmetric under a half turn about the tool axis, so the closing axis has two signs.
+  // grasp_rotation() picks the one nearest the current tool y AT THE GRASP POSE, but the tool goes
+  // to the tilt pose first: for handles facing more than ~90 deg away from the tilt direction that
+  // sign adds a half turn about the tool axis to the tilt, and the tilt's rotation (the labels a
+  // policy learns from) jumps between unrelated axes as the handle turns. Choosing the sign on the
+  // tilt pose makes the tilt the same from the same start for every handle; the turn (about world
+  // z) then carries the sign to the grasp.
+  if ((R_turn * R.col(1)).dot(R_now.col(1)) < 0) {
+    R.col(0) = -R.col(0);
+    R.col(1) = -R.col(1);
+  }
+  R_grasp_ = R;
+  have_R_grasp_ = true;
+  return R_turn * R;
+}
+
 bool ScriptedExpert::executable(const Action& a) const {
   if (!controller_) return true;
   const StepResult r = controller_->preview(a);
@@ -468,7 +489,7 @@ Action ScriptedExpert::act(const mjData* d) {
       }
       [[fallthrough]];
     case ExpertPhase::kTransit: {
-      const Matrix3d R = grasp_rotation(T_world_grasp);
+      Matrix3d R = grasp_rotation(T_world_grasp);
       R_grasp_ = R;
       have_R_grasp_ = true;
       const Vector3d p_goal(p_pre.x(), p_pre.y(), std::max(z_safe, p_pre.z()));
@@ -477,10 +498,7 @@ Action ScriptedExpert::act(const mjData* d) {
         // from the radial one (base -> tcp), which keeps the UR3's wrist ABOVE the tool (tilting
         // straight towards an outward direction can fold the wrist under it, into the table), then
         // turn it about the world z axis (phase turn).
-        const double radial = std::atan2(p_cmd.y(), p_cmd.x());
-        const double target = std::atan2(R(1, 2), R(0, 2));
-        const double delta = std::remainder(target - (radial + cfg_.side_tilt_rad), 2 * kPi);
-        const Matrix3d R_tilt = Eigen::AngleAxisd(-delta, Vector3d::UnitZ()).toRotationMatrix() * R;
+        const Matrix3d R_tilt = side_tilt_goal(&R, std::atan2(p_cmd.y(), p_cmd.x()), R_cmd);
         reached = run(p_goal, R_tilt, cfg_.max_step_m);
         if (reached) enter(ExpertPhase::kTurn);
       } else {
@@ -788,17 +806,14 @@ Action ScriptedExpert::act_measured(const mjData* d) {
           enter(ExpertPhase::kRise);
           break;
         }
-        const Matrix3d R = grasp_rotation(T_world_grasp);
+        Matrix3d R = grasp_rotation(T_world_grasp);
         R_grasp_ = R;
         have_R_grasp_ = true;
         Matrix3d R_goal = R;
         ExpertPhase next = ExpertPhase::kPregrasp;
         if (phase_ == ExpertPhase::kTransit && std::abs(R.col(2).z()) < kSideToolZ) {
           // Side grasp: the tilt first (as in the default mode), then phase turn.
-          const double radial = std::atan2(p_meas.y(), p_meas.x());
-          const double target = std::atan2(R(1, 2), R(0, 2));
-          const double delta = std::remainder(target - (radial + cfg_.side_tilt_rad), 2 * kPi);
-          R_goal = Eigen::AngleAxisd(-delta, Vector3d::UnitZ()).toRotationMatrix() * R;
+          R_goal = side_tilt_goal(&R, std::atan2(p_meas.y(), p_meas.x()), R_meas);
           next = ExpertPhase::kTurn;
         }
         if (reached(p_transit, R_goal)) {

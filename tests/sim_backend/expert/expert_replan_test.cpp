@@ -396,6 +396,52 @@ TEST(ExpertReplan, RegraspsADroppedObject) {
   EXPECT_EQ(t.bad_labels, 0);
 }
 
+// The side grasps' tilt (docs/DESIGN.md §3): from the same start pose, the tool tilts to horizontal
+// the same way whichever way the handle faces, in both modes; the turn about world z that follows
+// is what differs. Before the closing axis's sign was chosen on the tilt pose, handles facing away
+// from the tilt direction added a half turn about the tool axis, and the first steps' rotation
+// labels switched between unrelated axes (8 steps: [+0.30 +0.01 +0.01] rad against [-0.07 +0.42 -0.43]).
+// The rehearsal is off here so that every episode tilts the same direction (radial + 90 deg).
+TEST(ExpertReplan, SideGraspsTiltTheSameWayWhateverTheHandlesDirection) {
+  sb::Simulator& sim = simulator();
+  for (const bool measured : {false, true}) {
+    std::vector<Vector3d> tilts;
+    std::vector<double> handle_dirs;
+    for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 60 && tilts.size() < 6; ++seed) {
+      sb::EpisodeConfig config;
+      config.seed = seed;
+      config.width = config.height = 16;
+      sim.reset(config);
+      sb::ExpertConfig ecfg = expert_config(measured);
+      ecfg.rehearse_side_grasps = false;
+      const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
+      const Eigen::Isometry3d T_world_grasp = sb::object_pose(sim.episode().spec) * grasp.T_object_grasp;
+      if (std::abs(T_world_grasp.linear()(2, 2)) >= 0.5) continue;  // top-down
+      sb::ScriptedExpert expert(sim.model(), sim.indices(), grasp, sim.episode().anchors.p_world_place, ecfg);
+      expert.set_controller(&sim.controller());
+      Vector3d rot = Vector3d::Zero();
+      for (int step = 0; step < 8; ++step) {
+        const sb::Action a = expert.act(sim.data());
+        EXPECT_STREQ(expert.phase_name(), "transit") << "seed " << seed;
+        rot += Vector3d(a[3], a[4], a[5]);
+        sim.step(a);
+      }
+      tilts.push_back(rot);
+      handle_dirs.push_back(std::atan2(T_world_grasp.linear()(1, 2), T_world_grasp.linear()(0, 2)));
+    }
+    ASSERT_GE(tilts.size(), 4u) << "too few side grasps among the seeds";
+    const auto [lo, hi] = std::minmax_element(handle_dirs.begin(), handle_dirs.end());
+    EXPECT_GT(*hi - *lo, 1.5) << "the handles should face different ways";
+    // The same axis; how far 8 steps get varies, since a step that the controller cannot execute
+    // within its speed limits is shrunk, translation and rotation together.
+    for (const Vector3d& t : tilts) {
+      EXPECT_GT(t.norm(), 0.2) << (measured ? "measured" : "default") << " mode: the tool tilts";
+      EXPECT_GT(t.normalized().dot(tilts[0].normalized()), 0.98)
+          << (measured ? "measured" : "default") << " mode: tilt " << t.transpose() << " against " << tilts[0].transpose();
+    }
+  }
+}
+
 // In the default mode the expert plans from its own commands: it does not notice a drop.
 TEST(ExpertReplan, DefaultModeIsTheDefaultAndIgnoresADrop) {
   const sb::ExpertConfig c;

@@ -27,7 +27,9 @@
 //   transit     at the transit height to above the pre-grasp point, turning to the grasp orientation
 //               (side grasps: to the tool tilted horizontal, pointing side_tilt_rad counter-clockwise
 //               from the radial direction base -> tcp, which keeps the UR3's wrist above the tool
-//               instead of folding it under, into the table);
+//               instead of folding it under, into the table; of the closing axis's two signs the
+//               one whose tilt pose is nearest the tool, so from the same start every side grasp
+//               tilts the same way and only the turn depends on the handle);
 //   turn        side grasps only: the tool turned about the world z axis to the grasp orientation;
 //   pregrasp    down to the pre-grasp pose: top-down grasps pregrasp_m out along the approach; side
 //               grasps pregrasp_side_m out along the approach AND as much up (straight out along an
@@ -306,6 +308,10 @@ class ScriptedExpert {
 
  private:
   Eigen::Matrix3d grasp_rotation(const Eigen::Isometry3d& T_world_grasp) const;
+  // Side grasps' transit goal: the grasp orientation R_grasp turned about world z to point radial +
+  // side_tilt_rad. Picks (and latches in R_grasp_) the closing-axis sign whose TILT pose is nearest
+  // R_now; the caller's R_grasp is updated to that sign.
+  Eigen::Matrix3d side_tilt_goal(Eigen::Matrix3d* R_grasp, double radial_rad, const Eigen::Matrix3d& R_now);
   // One step of the commanded pose towards (p, R), translation capped at step_m; true when reached.
   bool move_towards(const Eigen::Vector3d& p_goal, const Eigen::Matrix3d& R_goal, double step_m, Action& a);
   Action act_measured(const mjData* d);  // plan_from_measured
