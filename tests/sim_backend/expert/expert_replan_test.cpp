@@ -461,7 +461,8 @@ TEST(ExpertReplan, DefaultModeIsTheDefaultAndIgnoresADrop) {
 // body), where noise during the tool's tilt to horizontal and its turn about z drives the UR3
 // through its elbow or wrist singularity (the damped IK then folds the arm or crawls), and mug rims
 // wedged askew in the open gripper. The thresholds sit at (DART: the 90 %) or just under
-// these figures.
+// these figures. Re-measured 2026-12-21 after the side grasps' closing-axis sign moved to the tilt
+// pose: DART 28 / 30 (default 23), relabel 26 / 30 (default 11), hand-over 29, drop 26, clean 30.
 TEST(ExpertReplanSlow, DartNoise) {
   const int n = slow_episode_count();
   const Tally old_mode = dart(n, false), new_mode = dart(n, true);
