@@ -416,7 +416,7 @@ TEST(ExpertReplan, SideGraspsTiltTheSameWayWhateverTheHandlesDirection) {
       ecfg.rehearse_side_grasps = false;
       const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
       const Eigen::Isometry3d T_world_grasp = sb::object_pose(sim.episode().spec) * grasp.T_object_grasp;
-      if (std::abs(T_world_grasp.linear()(2, 2)) >= 0.5) continue;  // top-down
+      if (std::abs(T_world_grasp.linear()(2, 2)) >= 0.7) continue;  // top-down (the expert's kSideToolZ)
       sb::ScriptedExpert expert(sim.model(), sim.indices(), grasp, sim.episode().anchors.p_world_place, ecfg);
       expert.set_controller(&sim.controller());
       Vector3d rot = Vector3d::Zero();
