@@ -191,10 +191,17 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
       if (!trace.is_open() || !r.has_action) return;
       const Eigen::Vector3d p_grasp = r.obs.T_world_object * runner.simulator().episode().anchors.p_object_grasp;
       const Eigen::Vector3d offset = r.obs.T_world_tcp.translation() - p_grasp;
+      // The object frame's origin (its base centre) from the place anchor: where a carried object is
+      // against where it belongs (its z: the base's height above the table top).
+      const Eigen::Vector3d to_place =
+          r.obs.T_world_object.translation() - runner.simulator().episode().anchors.p_world_place;
+      const Eigen::Vector3d& p_tcp = r.obs.T_world_tcp.translation();
       lines += nlohmann::json{{"seed", options.seeds[i]},
                               {"step", r.step_index},
                               {"stage", policy::to_string(r.stage)},
+                              {"tcp_m", {p_tcp.x(), p_tcp.y(), p_tcp.z()}},
                               {"tcp_minus_grasp_m", {offset.x(), offset.y(), offset.z()}},
+                              {"object_minus_place_m", {to_place.x(), to_place.y(), to_place.z()}},
                               {"gripper_opening", r.obs.gripper_opening},
                               {"executed", r.executed},
                               {"expert", r.label},

@@ -230,8 +230,9 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber)->capture_default_str();
   rollout_cmd->add_option("--json", rollout_json, "write the per-episode results here");
   rollout_cmd->add_option("--trace", rollout.trace_path,
-                          "write one JSON line per step here: TCP offset from the grasp anchor, the executed action and "
-                          "what the re-planning expert would have done (it never acts)");
+                          "write one JSON line per step here: TCP position and offset from the grasp anchor, the object's "
+                          "offset from the place anchor, the executed action and what the re-planning expert would "
+                          "have done (it never acts)");
   rollout_cmd->callback([&] {
     for (int i = 0; i < rollout_episodes; ++i) rollout.seeds.push_back(rollout_seed + static_cast<uint64_t>(i));
     rollout.camera = spacevla::sim_backend::parse_camera_motion(rollout_camera);

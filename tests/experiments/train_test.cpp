@@ -164,12 +164,24 @@ TEST(ClosedLoop, TraceHasOneLinePerStepWithTheExpertsLabel) {
   ASSERT_EQ(s.episodes.size(), 2u);
   std::ifstream in(trace);
   std::map<uint64_t, int> lines_per_seed;
+  std::map<uint64_t, std::vector<double>> to_place_at_start;
   std::string line;
   while (std::getline(in, line)) {
     const nlohmann::json j = nlohmann::json::parse(line);
-    ++lines_per_seed[j.at("seed").get<uint64_t>()];
+    const auto seed = j.at("seed").get<uint64_t>();
+    ++lines_per_seed[seed];
     EXPECT_EQ(j.at("stage").get<std::string>(), "PRE_GRASP");
     EXPECT_EQ(j.at("tcp_minus_grasp_m").size(), 3u);
+    EXPECT_EQ(j.at("tcp_m").size(), 3u);
+    // Nothing touches the object: it stays where it stood, at least 15 cm (plan_episode's rule)
+    // from the place anchor, its base on the table (the anchor's height).
+    const auto to_place = j.at("object_minus_place_m").get<std::vector<double>>();
+    ASSERT_EQ(to_place.size(), 3u);
+    EXPECT_GE(std::hypot(to_place[0], to_place[1]), 0.15);
+    EXPECT_NEAR(to_place[2], 0.0, 0.01);
+    auto& first = to_place_at_start[seed];
+    if (first.empty()) first = to_place;
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(to_place[k], first[k], 1e-3);
     // The hold policy holds still; the expert would move (towards the object) at the demonstrations' step.
     const auto executed = j.at("executed").get<std::vector<double>>();
     const auto expert = j.at("expert").get<std::vector<double>>();
