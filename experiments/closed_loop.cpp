@@ -189,12 +189,12 @@ ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const Closed
       act_ms += r.act_ms;
       track.update(runner.simulator(), r);
       if (!trace.is_open() || !r.has_action) return;
-      const Eigen::Vector3d p_grasp = r.obs.T_world_object * runner.simulator().episode().anchors.p_object_grasp;
+      const auto& anchors = runner.simulator().episode().anchors;
+      const Eigen::Vector3d p_grasp = r.obs.T_world_object * anchors.p_object_grasp;
       const Eigen::Vector3d offset = r.obs.T_world_tcp.translation() - p_grasp;
       // The object frame's origin (its base centre) from the place anchor: where a carried object is
       // against where it belongs (its z: the base's height above the table top).
-      const Eigen::Vector3d to_place =
-          r.obs.T_world_object.translation() - runner.simulator().episode().anchors.p_world_place;
+      const Eigen::Vector3d to_place = r.obs.T_world_object.translation() - anchors.p_world_place;
       const Eigen::Vector3d& p_tcp = r.obs.T_world_tcp.translation();
       lines += nlohmann::json{{"seed", options.seeds[i]},
                               {"step", r.step_index},
