@@ -138,6 +138,7 @@ void ScriptedExpert::reset() {
   have_R_grasp_ = false;
   gripper_ = 1.0;
   lifted_steps_ = 0;
+  lifted_enough_ = false;
   untouched_steps_ = 0;
   recoveries_ = 0;
 }
@@ -647,6 +648,7 @@ void ScriptedExpert::recover(const mjData* d) {
   gripper_ = 1.0;
   have_R_grasp_ = false;  // the grasp orientation is chosen anew (the object may have turned)
   lifted_steps_ = 0;
+  lifted_enough_ = false;
   untouched_steps_ = 0;
   // A side grasp's tilt direction was rehearsed from the episode's start: rehearse it from here.
   if (!rehearsal_ && cfg_.rehearse_side_grasps &&
@@ -700,6 +702,7 @@ Action ScriptedExpert::act_measured(const mjData* d) {
   const Isometry3d T_world_object = object_pose(d);
   const bool held_up = holding && T_world_object.translation().z() - rest_z_ >= cfg_.min_lifted_m;
   lifted_steps_ = held_up ? lifted_steps_ + 1 : 0;
+  if (lifted_steps_ >= cfg_.min_lifted_steps) lifted_enough_ = true;  // the grasp has counted
   const Isometry3d T_world_grasp = T_world_object * grasp_.T_object_grasp;
   const Vector3d approach = T_world_grasp.linear().col(2);
   const bool side = std::abs(approach.z()) < kSideToolZ;
@@ -915,7 +918,11 @@ Action ScriptedExpert::act_measured(const mjData* d) {
           break;
         }
         gripper_ = 0.0;
-        if (reached(p_goal_, R_hold_)) {
+        // The funnel: whoever drives may carry before the lift is done (a policy lifts on its way
+        // to the place point). The lift goes straight up from here, and ends once the object has
+        // been held up long enough to count, wherever the tcp is.
+        if (cfg_.funnel) p_goal_.head<2>() = p_meas.head<2>();
+        if (reached(p_goal_, R_hold_) || (cfg_.funnel && lifted_enough_)) {
           // The carry's turn, as in the default mode (from the measured state).
           const Vector3d c = object_centre_world(d);
           const double lever = (c - p_meas).head<2>().norm();
@@ -943,6 +950,14 @@ Action ScriptedExpert::act_measured(const mjData* d) {
         const double dxy = (goal - p_meas).head<2>().norm();
         if (reached(goal, R_carry_) &&
             (lifted_steps_ >= cfg_.min_lifted_steps || ++phase_steps_ > cfg_.min_lifted_steps)) {
+          enter(ExpertPhase::kLower);
+          break;
+        }
+        // The funnel: the footprint over the place point after the grasp has counted is where the
+        // lowering starts, whatever the height and the tool's turn whoever drives carried it at
+        // (the carry height and turn are the expert's own way there, not a condition of the place).
+        if (cfg_.funnel && lifted_enough_ && dxy <= cfg_.measured_reached_m) {
+          R_carry_ = R_meas;
           enter(ExpertPhase::kLower);
           break;
         }

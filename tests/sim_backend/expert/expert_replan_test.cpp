@@ -590,3 +590,79 @@ TEST(ExpertReplan, FunnelLabelsStillCompleteTheTask) {
   EXPECT_GE(t.ok, 3) << t.ok << " / " << t.n;
   EXPECT_EQ(t.bad_labels, 0);
 }
+
+// A learned policy lifts the object on its way to the place point and lowers it there, never holding
+// it at the expert's lift goal (10 cm straight above the grasp). The state: the expert
+// (plan_from_measured) grasps a top-down object and lifts it until it is 6.5 cm up; then another
+// actor, holding the gripper closed, carries it at that height over the place point (7 mm per step)
+// and lowers it to 1 cm above the table. Two labellers watched every step from the start: without
+// the funnel its phase is still "lift" there (its goal: back up above the grasp); with the funnel it
+// is lowering (the rollout traces of the thermos cap: docs/DESIGN.md section 3), and driving from
+// there it places the object.
+TEST(ExpertReplan, FunnelLabelsACarryThatSkippedTheLiftAsLowering) {
+  sb::Simulator& sim = simulator();
+  int tested = 0;
+  for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 12 && tested < 2; ++seed) {
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.width = config.height = 16;
+    const sb::SimObservation* obs = &sim.reset(config);
+    const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
+    if ((obs->T_world_object * grasp.T_object_grasp).linear()(2, 2) < 0.9) continue;  // top-down grasps only
+    ++tested;
+    SCOPED_TRACE("seed " + std::to_string(seed) + " " + sim.episode().object + " " + sim.episode().affordance);
+    const Vector3d p_place = sim.episode().anchors.p_world_place;
+    sb::ExpertConfig plain = expert_config(true);
+    plain.max_step_m = 0.007;  // the demonstrations' step (collect's expert_step_m)
+    sb::ExpertConfig funnel = plain;
+    funnel.funnel = true;
+    sb::ScriptedExpert driver(sim.model(), sim.indices(), grasp, p_place, plain);
+    sb::ScriptedExpert without(sim.model(), sim.indices(), grasp, p_place, plain);
+    sb::ScriptedExpert with(sim.model(), sim.indices(), grasp, p_place, funnel);
+    for (sb::ScriptedExpert* e : {&driver, &without, &with}) e->set_controller(&sim.controller());
+    sb::Action label_without{}, label_with{};
+    auto step = [&](const sb::Action& a) {
+      obs = &sim.step(a);
+      label_without = without.act(sim.data());
+      label_with = with.act(sim.data());
+    };
+    label_without = without.act(sim.data());
+    label_with = with.act(sim.data());
+    int k = 0;
+    for (; k < kMaxSteps && obs->T_world_object.translation().z() < 0.065; ++k) step(driver.act(sim.data()));
+    ASSERT_LT(k, kMaxSteps) << "the expert never lifted the object 6.5 cm";
+    ASSERT_EQ(driver.phase(), sb::ExpertPhase::kLift);
+    // Carried at this height until the footprint (the centre site, the object upright) is over the point.
+    const int centre = sim.indices().object_center_site;
+    auto footprint_to_place = [&]() {
+      const double* c = sim.data()->site_xpos + 3 * centre;
+      return Vector3d(p_place.x() - c[0], p_place.y() - c[1], 0.0);
+    };
+    for (k = 0; k < 120 && footprint_to_place().norm() > 0.002; ++k) {
+      Vector3d d = footprint_to_place();
+      if (d.norm() > 0.007) d *= 0.007 / d.norm();
+      step(sb::Action{d.x(), d.y(), 0, 0, 0, 0, 0});
+    }
+    ASSERT_LT(footprint_to_place().norm(), 0.004) << "the carry did not get over the place point";
+    EXPECT_STREQ(without.phase_name(), "lift");
+    EXPECT_STRNE(with.phase_name(), "lift");
+    // Down to 1 cm above the table, then a few steps still.
+    for (k = 0; k < 60 && obs->T_world_object.translation().z() > 0.01; ++k) {
+      const double dz = std::max(-0.007, 0.01 - obs->T_world_object.translation().z());
+      step(sb::Action{0, 0, dz, 0, 0, 0, 0});
+    }
+    for (k = 0; k < 3; ++k) step(sb::Action{0, 0, 0, 0, 0, 0, 0});
+    ASSERT_NEAR(obs->T_world_object.translation().z(), 0.01, 0.004);
+    ASSERT_FALSE(obs->events.done);
+    EXPECT_STREQ(without.phase_name(), "lift") << "without the funnel: still lifting (the bug this guards)";
+    EXPECT_GT(label_without[2], 0.0) << "without the funnel: up";
+    EXPECT_STREQ(with.phase_name(), "lower");
+    EXPECT_LT(label_with[2], 0.0) << "with the funnel: on down";
+    EXPECT_EQ(label_with[6], 0.0);
+
+    // The funnel labeller drives from here: it puts the object down on the point and lets go.
+    for (k = 0; k < kMaxSteps && !obs->events.done; ++k) obs = &sim.step(with.act(sim.data()));
+    EXPECT_TRUE(obs->events.place_success) << "object " << obs->events.place_distance_m << " m from the place anchor";
+  }
+  EXPECT_EQ(tested, 2) << "fewer than two top-down grasps among the seeds";
+}

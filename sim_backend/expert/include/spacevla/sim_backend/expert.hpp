@@ -256,7 +256,14 @@ struct ExpertConfig {
   //     always told "a little closer" learns never to close. Measured: one DAgger round taught
   //     tinyvla not to close with either rule (docs/DESIGN.md §3), so this is not yet enough;
   //   * close, while the gripper has not closed yet (the policy did not close): judged again each
-  //     step as above (close here, or approach); its clock starts when the gripper closes.
+  //     step as above (close here, or approach); its clock starts when the gripper closes;
+  //   * lift and carry follow the object too: the lift goes straight up from where the tcp is (not
+  //     back to above the grasp), and once the object has been held up long enough to count
+  //     (min_lifted_m for min_lifted_steps) the lift is over and, with the footprint centre over the
+  //     place point (measured_reached_m), the lowering starts at whatever height and tool turn the
+  //     object was carried. Without it, a policy that lifts on its way to the place point and
+  //     lowers the object there is labelled "lift" (back to above the grasp) until the time limit
+  //     (rollout traces of the thermos cap, docs/DESIGN.md section 3).
   // Everything else (below the pre-grasp outside the cone: back up first) as without it.
   bool funnel = false;
   double funnel_slope = 0.5;
@@ -354,6 +361,7 @@ class ScriptedExpert {
   Eigen::Matrix3d R_hold_ = Eigen::Matrix3d::Identity();  // latched orientation (close .. lift, release ..)
   double z_carry_ = 0;    // carry height
   int untouched_steps_ = 0;  // consecutive steps without pad-object contact
+  bool lifted_enough_ = false;  // held up min_lifted_steps in a row since the last grasp (funnel)
   int recoveries_ = 0;
 };
 
