@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <ctime>
 #include <exception>
 #include <filesystem>
@@ -120,6 +121,8 @@ json config_json(const CollectOptions& o) {
     config["dart_sigma_m"] = o.dart_sigma_m;
     config["dart_sigma_rad"] = o.dart_sigma_rad;
   }
+  // Likewise recorded only when it differs from the expert's default.
+  if (o.place_tolerance_m != sb::ExpertConfig{}.place_align_tol_m) config["place_tolerance_m"] = o.place_tolerance_m;
   if (o.depth) config["depth"] = true;
   return config;
 }
@@ -159,6 +162,17 @@ void validate(const CollectOptions& o) {
   if (!(o.dart_sigma_m >= 0 && o.dart_sigma_m <= 0.015)) throw std::invalid_argument("--dart-sigma-m: must be in [0, 0.015] m");
   if (!(o.dart_sigma_rad >= 0 && o.dart_sigma_rad <= 0.08)) {
     throw std::invalid_argument("--dart-sigma-rad: must be in [0, 0.08] rad");
+  }
+  const sb::ExpertConfig expert_defaults;
+  if (!(o.place_tolerance_m > 0 && o.place_tolerance_m <= expert_defaults.place_retry_m)) {
+    char limit[32];
+    std::snprintf(limit, sizeof limit, "%g", expert_defaults.place_retry_m);
+    throw std::invalid_argument(std::string("--place-tolerance: must be in (0, ") + limit +
+                                "] m (beyond the expert's touch-down retry distance it could retry forever)");
+  }
+  if (o.place_tolerance_m != expert_defaults.place_align_tol_m && !dart_enabled(o)) {
+    throw std::invalid_argument("--place-tolerance: applies to the re-planning expert of DART collection only "
+                                "(set --dart-sigma-m / --dart-sigma-rad)");
   }
   if (o.camera != "random") sb::parse_camera_motion(o.camera);  // throws naming the accepted ones
   loop::parse_mask_mode(o.mode);
@@ -229,6 +243,7 @@ class Worker {
     // With DART noise the executed motion is not the expert's: it must re-plan from the measured state
     // every step, so that each recorded (clean) action is its correction from where the robot is.
     expert.plan_from_measured = dart_enabled(options_);
+    expert.place_align_tol_m = options_.place_tolerance_m;
     loop::ExpertSource expert_source(expert);
     loop::RunOptions run;
     run.max_steps = options_.max_steps;

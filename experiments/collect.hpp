@@ -53,6 +53,8 @@
 #include <string>
 #include <vector>
 
+#include "spacevla/sim_backend/expert.hpp"
+
 namespace spacevla::experiments {
 
 // The expert's translation per step (each component, m) in recorded demonstrations: ~146 frames per
@@ -81,6 +83,9 @@ struct CollectOptions {
   // recorded action stays the expert's clean one: its correction from the perturbed state. 0: off.
   double dart_sigma_m = 0;
   double dart_sigma_rad = 0;
+  // DART's re-planning expert, the last place_align_m of a placement: it descends only with the
+  // object's footprint centre this close to the place point (ExpertConfig::place_align_tol_m).
+  double place_tolerance_m = sim_backend::ExpertConfig{}.place_align_tol_m;
   // Also write each step's rendered depth (frames/depth/NNNN.png, image_io.hpp's 16-bit millimetres):
   // what a depth-using policy (tinyvla --depth) trains on. Recorded in collect_config.json only when on.
   bool depth = false;

@@ -112,6 +112,12 @@ int main(int argc, char** argv) {
   collect_cmd->add_option("--dart-sigma-rad", collect.dart_sigma_rad,
                           "DART: std. deviation of the noise added to each executed rotation component, radians")
       ->capture_default_str();
+  collect_cmd->add_option("--place-tolerance", collect.place_tolerance_m,
+                          "DART: in the last 2 cm of a placement the re-planning expert descends only with the object's "
+                          "footprint centre this close to the place point, metres (at most 0.01, its touch-down retry "
+                          "distance). Under noise the default makes a tall object hanging from its top shuffle sideways "
+                          "there instead of descending")
+      ->capture_default_str();
   collect_cmd->add_flag("--depth", collect.depth,
                         "also write each step's depth (frames/depth/NNNN.png: 16-bit PNG, millimetres along the "
                         "optical axis, 0 = no surface), for a policy trained with depth (train --depth)");

@@ -410,6 +410,14 @@ TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
   o = small("bad", 1);
   o.dart_sigma_rad = 0.5;
   EXPECT_NE(message(o).find("--dart-sigma-rad"), std::string::npos);
+  o = small("bad", 1);
+  o.dart_sigma_m = 0.003;
+  o.place_tolerance_m = 0.02;
+  EXPECT_NE(message(o).find("--place-tolerance: must be in (0, 0.01]"), std::string::npos) << message(o);
+  o = small("bad", 1);
+  o.place_tolerance_m = 0.01;  // without DART: the default expert never re-plans a placement
+  EXPECT_NE(message(o).find("--place-tolerance: applies to the re-planning expert of DART"), std::string::npos)
+      << message(o);
 }
 
 // DART: the executed actions carry the noise, the recorded labels are the expert's clean actions;
@@ -425,6 +433,7 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   const json config = read_json(fs::path(o.out_dir) / "collect_config.json");
   EXPECT_EQ(config["dart_sigma_m"], 0.002);
   EXPECT_EQ(config["dart_sigma_rad"], 0.01);
+  EXPECT_FALSE(config.contains("place_tolerance_m")) << "the default is not recorded (older datasets resume as they are)";
   const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
   ASSERT_EQ(dirs.size(), 1u);
   const std::vector<json> rows = read_jsonl(dirs.begin()->second / "trajectory.jsonl");
@@ -454,6 +463,9 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   EXPECT_THROW(ex::run_collect(other), std::runtime_error);
   other = o;
   other.dart_sigma_m = 0.003;
+  EXPECT_THROW(ex::run_collect(other), std::runtime_error);
+  other = o;
+  other.place_tolerance_m = 0.01;
   EXPECT_THROW(ex::run_collect(other), std::runtime_error);
   fs::remove_all(o.out_dir);
 }

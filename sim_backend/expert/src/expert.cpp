@@ -104,6 +104,8 @@ ScriptedExpert::ScriptedExpert(const mjModel* m, const TabletopIndices& idx, con
   if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2 ||
       cfg_.max_tilt_rad <= 0 || cfg_.max_tilt_rad > 0.2)
     throw std::invalid_argument("ScriptedExpert: step limits must be in (0, 0.05] m and (0, 0.2] rad");
+  if (!(cfg_.place_align_tol_m > 0 && cfg_.place_align_tol_m <= cfg_.place_retry_m))
+    throw std::invalid_argument("ScriptedExpert: place_align_tol_m must be in (0, place_retry_m]");
   const int c = idx_.object_center_site;
   if (m_->site_bodyid[c] != idx_.object_body)
     throw std::invalid_argument("ScriptedExpert: object_center is not on the object body");
@@ -956,7 +958,7 @@ Action ScriptedExpert::act_measured(const mjData* d) {
         // The funnel: the footprint over the place point after the grasp has counted is where the
         // lowering starts, whatever the height and the tool's turn whoever drives carried it at
         // (the carry height and turn are the expert's own way there, not a condition of the place).
-        if (cfg_.funnel && lifted_enough_ && dxy <= cfg_.measured_reached_m) {
+        if (cfg_.funnel && lifted_enough_ && dxy <= cfg_.place_align_tol_m) {
           R_carry_ = R_meas;
           enter(ExpertPhase::kLower);
           break;
@@ -990,7 +992,7 @@ Action ScriptedExpert::act_measured(const mjData* d) {
         }
         // Near the table, put the footprint over the point before going on down (noise or another
         // actor may have pushed it off; once it touches down it stays where it landed).
-        const bool over_point = (goal - p_meas).head<2>().norm() <= cfg_.measured_reached_m;
+        const bool over_point = (goal - p_meas).head<2>().norm() <= cfg_.place_align_tol_m;
         goal.z() = above > cfg_.place_align_m || over_point ? p_meas.z() - above : p_meas.z();
         move(goal, R_carry_, above < cfg_.slow_zone_m ? cfg_.slow_step_m : cfg_.max_step_m);
         acted = true;

@@ -145,13 +145,15 @@ void trace(const sb::Simulator& sim, int step, const sb::ScriptedExpert& expert,
 
 // The local loop: reset, then per step (until the Simulator's task monitor says done or kMaxSteps)
 // the expert labels the state from `expert_from` on, and `execute` says what the robot does.
-Outcome run_loop(uint64_t seed, bool plan_from_measured, int expert_from, const Executor& execute, bool funnel = false) {
+// expert_override: the expert's configuration instead of expert_config(plan_from_measured, funnel).
+Outcome run_loop(uint64_t seed, bool plan_from_measured, int expert_from, const Executor& execute, bool funnel = false,
+                 const sb::ExpertConfig* expert_override = nullptr) {
   sb::Simulator& sim = simulator();
   sb::EpisodeConfig config;
   config.seed = seed;
   config.width = config.height = 16;
   const sb::SimObservation* obs = &sim.reset(config);
-  const sb::ExpertConfig ecfg = expert_config(plan_from_measured, funnel);
+  const sb::ExpertConfig ecfg = expert_override ? *expert_override : expert_config(plan_from_measured, funnel);
   sb::ScriptedExpert expert(sim.model(), sim.indices(), sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance),
                             sim.episode().anchors.p_world_place, ecfg);
   expert.set_controller(&sim.controller());
@@ -665,4 +667,47 @@ TEST(ExpertReplan, FunnelLabelsACarryThatSkippedTheLiftAsLowering) {
     EXPECT_TRUE(obs->events.place_success) << "object " << obs->events.place_distance_m << " m from the place anchor";
   }
   EXPECT_EQ(tested, 2) << "fewer than two top-down grasps among the seeds";
+}
+
+// The last 2 cm of a placement under DART noise (collect's, 3 mm and 0.02 rad per component). The
+// thermos hangs from its cap far above its footprint and swings: with the default place_align_tol_m
+// (5 mm) the expert shuffles it sideways, no descent, for most of those steps, a state whose label
+// a policy cannot read from the image (the thermos hides the blue mark; docs/DESIGN.md section 3).
+// With 1 cm (collect --place-tolerance 0.01) it descends and lets go, and still places it.
+TEST(ExpertReplan, APlaceToleranceOfACentimetreEndsTheThermossSidewaysShuffle) {
+  sb::Simulator& sim = simulator();
+  std::vector<uint64_t> seeds;
+  for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 60 && seeds.size() < 3; ++seed) {
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.width = config.height = 16;
+    sim.reset(config);
+    if (sim.episode().object == "thermos" && sim.episode().affordance == "cap") seeds.push_back(seed);
+  }
+  ASSERT_EQ(seeds.size(), 3u) << "fewer than 3 thermos-cap episodes among the seeds";
+  int shuffle[2] = {0, 0}, placed[2] = {0, 0};
+  const double tolerance_m[2] = {sb::ExpertConfig{}.place_align_tol_m, 0.01};
+  for (int k = 0; k < 2; ++k) {
+    sb::ExpertConfig c = expert_config(true);
+    c.max_step_m = 0.007;  // collect's
+    c.place_align_tol_m = tolerance_m[k];
+    for (uint64_t seed : seeds) {
+      std::mt19937_64 rng(seed * 7919 + 1);
+      const sb::CartesianControllerConfig limits;
+      int steps = 0;
+      const Outcome o = run_loop(seed, true, 0, [&](int, const sb::SimObservation& obs, const sb::Action* label) {
+        const double up_m = obs.T_world_object.translation().z();  // the object frame's origin is its bottom
+        const bool sideways = (*label)[2] == 0.0 && std::hypot((*label)[0], (*label)[1]) > 1e-4;
+        steps += (*label)[6] == 0.0 && up_m > 0.001 && up_m < 0.02 && sideways;
+        return with_noise(*label, rng, kDartSigma_m, kDartSigma_rad, limits);
+      }, false, &c);
+      print(k ? "tol 1 cm" : "tol 5 mm", true, seed, o, o.events.place_success);
+      std::printf("          sideways steps in the last 2 cm: %d\n", steps);
+      shuffle[k] += steps;
+      placed[k] += o.events.place_success;
+    }
+  }
+  EXPECT_GE(shuffle[0], 3 * 3) << "the default tolerance: the shuffle this test is about";
+  EXPECT_LE(2 * shuffle[1], shuffle[0]) << "1 cm: at most half the sideways steps";
+  EXPECT_EQ(placed[1], 3) << "1 cm: every thermos placed";
 }

@@ -110,7 +110,7 @@
 //         the grasp point is farther than lost_m from the tcp (dropped, knocked out, forced open):
 //         then open and re-plan the grasp from rise (side grasps rehearse again; recoveries() counts);
 //       - lower: within place_align_m of the table it descends only with the footprint centre over
-//         the place point (measured_reached_m), else it moves it there first; touching down more
+//         the place point (place_align_tol_m), else it moves it there first; touching down more
 //         than place_retry_m off the point, it lifts a little and tries again instead of releasing;
 //       - release: retreat only once neither pad touches the object (or open_steps + 10 passed);
 //       - after the release: retreat as in the default mode, whatever the object does; done, with
@@ -228,6 +228,11 @@ struct ExpertConfig {
   int max_close_steps = 15;
   double attached_lift_m = 0.02;       // before close: object this high off the table, on the gripper
   double place_align_m = 0.02;         // lower: below this height above the table, over the point first
+  // lower: ... "over the point" means the footprint centre within this of it. Under DART noise the
+  // default makes a tall object hanging from its top (the thermos by its cap) shuffle sideways with no
+  // descent for ~8 of its last ~11 steps, where mug, saucepan and pot take 1-2 (docs/DESIGN.md §3);
+  // collect --place-tolerance sets it. At most place_retry_m, or a touch-down could retry forever.
+  double place_align_tol_m = 0.005;
   double place_retry_m = 0.01;         // lower: touched down this far off the point -> up and again
   double misplaced_m = 0.025;
   // Side-grasp rehearsals also with this noise on the executed actions (per component, seeded).
@@ -260,7 +265,7 @@ struct ExpertConfig {
   //   * lift and carry follow the object too: the lift goes straight up from where the tcp is (not
   //     back to above the grasp), and once the object has been held up long enough to count
   //     (min_lifted_m for min_lifted_steps) the lift is over and, with the footprint centre over the
-  //     place point (measured_reached_m), the lowering starts at whatever height and tool turn the
+  //     place point (place_align_tol_m), the lowering starts at whatever height and tool turn the
   //     object was carried. Without it, a policy that lifts on its way to the place point and
   //     lowers the object there is labelled "lift" (back to above the grasp) until the time limit
   //     (rollout traces of the thermos cap, docs/DESIGN.md section 3).
