@@ -228,7 +228,7 @@ struct ExpertConfig {
   int max_close_steps = 15;
   double attached_lift_m = 0.02;       // before close: object this high off the table, on the gripper
   double place_align_m = 0.02;         // lower: below this height above the table, over the point first
-  // lower: ... "over the point" means the footprint centre within this of it. Under DART noise the
+  // lower, below place_align_m: "over the point" is the footprint centre within this. Under DART noise the
   // default makes a tall object hanging from its top (the thermos by its cap) shuffle sideways with no
   // descent for ~8 of its last ~11 steps, where mug, saucepan and pot take 1-2 (docs/DESIGN.md §3);
   // collect --place-tolerance sets it. At most place_retry_m, or a touch-down could retry forever.
