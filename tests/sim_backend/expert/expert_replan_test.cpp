@@ -55,6 +55,26 @@ sb::Simulator& simulator() {
   return sim;
 }
 
+// The Simulator reset to a seed's episode at a 16x16 render (these tests read no pixels).
+const sb::SimObservation& reset_small(uint64_t seed) {
+  sb::EpisodeConfig config;
+  config.seed = seed;
+  config.width = config.height = 16;
+  return simulator().reset(config);
+}
+
+// The first n seeds from kFirstSeed (of the next 12) whose grasp is top-down.
+std::vector<uint64_t> top_down_seeds(size_t n) {
+  sb::Simulator& sim = simulator();
+  std::vector<uint64_t> seeds;
+  for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 12 && seeds.size() < n; ++seed) {
+    const sb::SimObservation& obs = reset_small(seed);
+    const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
+    if ((obs.T_world_object * grasp.T_object_grasp).linear()(2, 2) >= 0.9) seeds.push_back(seed);
+  }
+  return seeds;
+}
+
 // SPACEVLA_REPLAN_ONLY=<seed>: that seed alone (debugging).
 bool skip_seed(uint64_t seed) {
   const char* only = std::getenv("SPACEVLA_REPLAN_ONLY");
@@ -522,15 +542,11 @@ TEST(ExpertReplanSlow, CleanEpisodes) {
 // from there (its labels are actions that work, not only a different direction).
 TEST(ExpertReplan, FunnelLabelsASideStepNearTheGraspAsApproachNotRise) {
   sb::Simulator& sim = simulator();
-  int tested = 0;
-  for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 12 && tested < 2; ++seed) {
-    sb::EpisodeConfig config;
-    config.seed = seed;
-    config.width = config.height = 16;
-    const sb::SimObservation* obs = &sim.reset(config);
+  const std::vector<uint64_t> seeds = top_down_seeds(2);
+  ASSERT_EQ(seeds.size(), 2u) << "fewer than two top-down grasps among the seeds";
+  for (uint64_t seed : seeds) {
+    const sb::SimObservation* obs = &reset_small(seed);
     const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
-    if ((obs->T_world_object * grasp.T_object_grasp).linear()(2, 2) < 0.9) continue;  // top-down grasps only
-    ++tested;
     SCOPED_TRACE("seed " + std::to_string(seed) + " " + sim.episode().object + " " + sim.episode().affordance);
     sb::ExpertConfig plain = expert_config(true);
     plain.max_step_m = 0.007;  // the demonstrations' step (collect's expert_step_m)
@@ -582,7 +598,6 @@ TEST(ExpertReplan, FunnelLabelsASideStepNearTheGraspAsApproachNotRise) {
     EXPECT_TRUE(obs->events.grasp_success) << "grasp point " << obs->events.grasp_distance_m << " m from the anchor";
     EXPECT_TRUE(obs->events.place_success) << "object " << obs->events.place_distance_m << " m from the place anchor";
   }
-  EXPECT_EQ(tested, 2) << "fewer than two top-down grasps among the seeds";
 }
 
 // The funnel keeps the expert a labeller whose labels also work when executed: the DAgger-shaped
@@ -603,15 +618,11 @@ TEST(ExpertReplan, FunnelLabelsStillCompleteTheTask) {
 // there it places the object.
 TEST(ExpertReplan, FunnelLabelsACarryThatSkippedTheLiftAsLowering) {
   sb::Simulator& sim = simulator();
-  int tested = 0;
-  for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 12 && tested < 2; ++seed) {
-    sb::EpisodeConfig config;
-    config.seed = seed;
-    config.width = config.height = 16;
-    const sb::SimObservation* obs = &sim.reset(config);
+  const std::vector<uint64_t> seeds = top_down_seeds(2);
+  ASSERT_EQ(seeds.size(), 2u) << "fewer than two top-down grasps among the seeds";
+  for (uint64_t seed : seeds) {
+    const sb::SimObservation* obs = &reset_small(seed);
     const sb::ExpertGrasp grasp = sb::expert_grasp_for(sim.model(), sim.indices(), sim.episode().affordance);
-    if ((obs->T_world_object * grasp.T_object_grasp).linear()(2, 2) < 0.9) continue;  // top-down grasps only
-    ++tested;
     SCOPED_TRACE("seed " + std::to_string(seed) + " " + sim.episode().object + " " + sim.episode().affordance);
     const Vector3d p_place = sim.episode().anchors.p_world_place;
     sb::ExpertConfig plain = expert_config(true);
@@ -666,7 +677,6 @@ TEST(ExpertReplan, FunnelLabelsACarryThatSkippedTheLiftAsLowering) {
     for (k = 0; k < kMaxSteps && !obs->events.done; ++k) obs = &sim.step(with.act(sim.data()));
     EXPECT_TRUE(obs->events.place_success) << "object " << obs->events.place_distance_m << " m from the place anchor";
   }
-  EXPECT_EQ(tested, 2) << "fewer than two top-down grasps among the seeds";
 }
 
 // The last 2 cm of a placement under DART noise (collect's, 3 mm and 0.02 rad per component). The
@@ -678,10 +688,7 @@ TEST(ExpertReplan, APlaceToleranceOfACentimetreEndsTheThermossSidewaysShuffle) {
   sb::Simulator& sim = simulator();
   std::vector<uint64_t> seeds;
   for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 60 && seeds.size() < 3; ++seed) {
-    sb::EpisodeConfig config;
-    config.seed = seed;
-    config.width = config.height = 16;
-    sim.reset(config);
+    reset_small(seed);
     if (sim.episode().object == "thermos" && sim.episode().affordance == "cap") seeds.push_back(seed);
   }
   ASSERT_EQ(seeds.size(), 3u) << "fewer than 3 thermos-cap episodes among the seeds";
