@@ -119,15 +119,6 @@ sim_backend::EpisodeConfig episode_config(const ClosedLoopOptions& o, uint64_t s
   return c;
 }
 
-// The expert as a labeller of states a policy drove to: re-planning from the measured state, at the
-// demonstrations' step.
-sim_backend::ExpertConfig labelling_expert(const ClosedLoopOptions& o) {
-  sim_backend::ExpertConfig c;
-  c.plan_from_measured = true;
-  c.funnel = o.labeller_funnel;
-  c.max_step_m = o.labeller_step_m;
-  return c;
-}
 
 // The TCP against the grasp anchor over an episode.
 struct GripperTrack {
@@ -164,6 +155,29 @@ ClosedLoopEpisode episode_record(uint64_t seed, const sim_backend::Simulator& si
 }
 
 }  // namespace
+
+sim_backend::ExpertConfig labelling_expert(const ClosedLoopOptions& o) {
+  sim_backend::ExpertConfig c;
+  c.plan_from_measured = true;
+  c.funnel = o.labeller_funnel;
+  c.max_step_m = o.labeller_step_m;
+  c.place_align_tol_m = o.labeller_place_tolerance_m;
+  return c;
+}
+
+DatasetLoopSettings loop_settings_from_manifest(const nlohmann::json& manifest, std::size_t max_val_seeds) {
+  DatasetLoopSettings s;
+  for (const auto& e : manifest.value("episodes", nlohmann::json::array()))
+    if (e.value("split", "") == "val" && s.val_seeds.size() < max_val_seeds) s.val_seeds.push_back(e.value("seed", uint64_t{0}));
+  if (manifest.contains("config")) {
+    const auto& config = manifest["config"];
+    s.anchors = config.value("anchors", s.anchors);
+    s.labeller_step_m = config.value("expert_step_m", s.labeller_step_m);
+    // Absent in datasets collected at the expert's default (collect records it only when it differs).
+    s.labeller_place_tolerance_m = config.value("place_tolerance_m", s.labeller_place_tolerance_m);
+  }
+  return s;
+}
 
 ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const ClosedLoopOptions& options,
                                   const std::function<void(const ClosedLoopEpisode&)>& on_episode) {

@@ -41,6 +41,10 @@ struct ClosedLoopOptions {
   // The re-planning expert's translation per step when it labels (DAgger, trace_path): the step of the
   // demonstrations the policy learnt from (their dataset's expert_step_m).
   double labeller_step_m = kDemonstrationStepM;
+  // ... and how close it brings a carried object's footprint to the place point before lowering
+  // (sim_backend::ExpertConfig::place_align_tol_m; the dataset's place_tolerance_m), so DAgger's
+  // labels end a carry where the demonstrations did.
+  double labeller_place_tolerance_m = sim_backend::ExpertConfig{}.place_align_tol_m;
   // The labeller's funnel (sim_backend::ExpertConfig::funnel): the approach follows from the state
   // (a cone around the way in, straight to the pre-grasp from above it), not from the phase the
   // labeller's own history left it in. false: the re-planning expert as collect's DART uses it.
@@ -79,6 +83,22 @@ struct ClosedLoopSummary {
 
 // One episode's record as JSON (training.json's closed-loop checks, spacevla rollout --json).
 nlohmann::json episode_json(const ClosedLoopEpisode& e);
+
+// The expert as a labeller of the states a policy drove to (DAgger, trace_path): re-planning from the
+// measured state, with the options' step, funnel and place tolerance.
+sim_backend::ExpertConfig labelling_expert(const ClosedLoopOptions& options);
+
+// What a dataset's manifest (dataset.json) tells its closed-loop runs: the held-out (val) seeds in
+// manifest order, at most max_val_seeds; whether its frames are marked; and the expert it was
+// recorded with, so DAgger labels the way the demonstrations move (collect's expert_step_m and
+// place_tolerance_m, each at its default when absent).
+struct DatasetLoopSettings {
+  std::vector<uint64_t> val_seeds;
+  bool anchors = true;
+  double labeller_step_m = kDemonstrationStepM;
+  double labeller_place_tolerance_m = sim_backend::ExpertConfig{}.place_align_tol_m;
+};
+DatasetLoopSettings loop_settings_from_manifest(const nlohmann::json& manifest, std::size_t max_val_seeds);
 
 ClosedLoopSummary run_closed_loop(const PolicyFactory& make_policy, const ClosedLoopOptions& options,
                                   const std::function<void(const ClosedLoopEpisode&)>& on_episode = {});

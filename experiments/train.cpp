@@ -193,28 +193,20 @@ int run_train(const TrainCommandOptions& o) {
   log["parameters"] = parameters;
   std::fprintf(stderr, "tinyvla: %zu parameters, %dx%d input, chunk %d\n", parameters, o.model.image_size,
                o.model.image_size, o.model.chunk);
-  // The held-out episodes' seeds (closed-loop evaluation), from the manifest.
-  // ... and whether the data is marked (collect's config): closed-loop runs then mark their frames too.
-  std::vector<uint64_t> val_seeds;
-  bool anchors = true;
-  double labeller_step_m = kDemonstrationStepM;  // DAgger's expert labels at the demonstrations' step
-  {
+  // The held-out episodes' seeds (closed-loop evaluation), whether the data is marked (closed-loop
+  // runs then mark their frames too) and the expert that recorded it (DAgger's labeller), from the manifest.
+  const DatasetLoopSettings dataset_loop = [&] {
     std::ifstream in(fs::path(o.data_dir) / "dataset.json");
-    const json manifest = json::parse(in);
-    for (const auto& e : manifest["episodes"])
-      if (e.value("split", "") == "val") val_seeds.push_back(e.value("seed", uint64_t{0}));
-    if (val_seeds.size() > static_cast<std::size_t>(o.eval_episodes)) val_seeds.resize(static_cast<std::size_t>(o.eval_episodes));
-    if (manifest.contains("config")) {
-      anchors = manifest["config"].value("anchors", true);
-      labeller_step_m = manifest["config"].value("expert_step_m", kDemonstrationStepM);
-    }
-  }
+    return loop_settings_from_manifest(json::parse(in), static_cast<std::size_t>(std::max(0, o.eval_episodes)));
+  }();
+  const std::vector<uint64_t>& val_seeds = dataset_loop.val_seeds;
   auto closed_loop_options = [&](std::vector<uint64_t> seeds, int max_steps) {
     ClosedLoopOptions c;
     c.seeds = std::move(seeds);
     c.max_steps = max_steps;
-    c.anchors = anchors;
-    c.labeller_step_m = labeller_step_m;
+    c.anchors = dataset_loop.anchors;
+    c.labeller_step_m = dataset_loop.labeller_step_m;
+    c.labeller_place_tolerance_m = dataset_loop.labeller_place_tolerance_m;
     if (!o.assets_dir.empty()) c.assets_dir = o.assets_dir;
     c.workers = o.workers;
     // The closed loop renders the frames the data was recorded at (a fovea is cut from them 1:1).

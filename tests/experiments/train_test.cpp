@@ -154,6 +154,34 @@ TEST(ClosedLoop, DaggerLabelsAtTheDemonstrationsStep) {
   EXPECT_GT(largest_m, 0.9 * ex::kDemonstrationStepM);  // the transit goes at full demonstration speed
 }
 
+// train's closed loop and DAgger take their settings from the dataset's manifest: its val seeds, its
+// marks, and the expert that recorded it, so the labeller ends a carry where the demonstrations did
+// (collect --place-tolerance) and moves at their step.
+TEST(ClosedLoop, DaggerLabelsWithTheDatasetsExpert) {
+  const nlohmann::json manifest = {
+      {"config", {{"anchors", false}, {"expert_step_m", 0.005}, {"place_tolerance_m", 0.01}}},
+      {"episodes",
+       {{{"seed", 11}, {"split", "train"}}, {{"seed", 12}, {"split", "val"}}, {{"seed", 13}, {"split", "val"}},
+        {{"seed", 14}, {"split", "val"}}}}};
+  const ex::DatasetLoopSettings s = ex::loop_settings_from_manifest(manifest, 2);
+  EXPECT_EQ(s.val_seeds, (std::vector<uint64_t>{12, 13}));
+  EXPECT_FALSE(s.anchors);
+  ex::ClosedLoopOptions c;
+  c.labeller_step_m = s.labeller_step_m;
+  c.labeller_place_tolerance_m = s.labeller_place_tolerance_m;
+  const auto labeller = ex::labelling_expert(c);
+  EXPECT_DOUBLE_EQ(labeller.max_step_m, 0.005);
+  EXPECT_DOUBLE_EQ(labeller.place_align_tol_m, 0.01);
+  EXPECT_TRUE(labeller.plan_from_measured);
+
+  // A dataset collected at the expert's defaults records neither: the labeller keeps them.
+  const ex::DatasetLoopSettings plain = ex::loop_settings_from_manifest({{"config", {{"anchors", true}}}}, 20);
+  EXPECT_TRUE(plain.val_seeds.empty());
+  EXPECT_TRUE(plain.anchors);
+  EXPECT_DOUBLE_EQ(plain.labeller_step_m, ex::kDemonstrationStepM);
+  EXPECT_DOUBLE_EQ(plain.labeller_place_tolerance_m, spacevla::sim_backend::ExpertConfig{}.place_align_tol_m);
+}
+
 // rollout --trace: one line per executed step, with what the expert would have done there.
 TEST(ClosedLoop, TraceHasOneLinePerStepWithTheExpertsLabel) {
   const fs::path trace = fs::temp_directory_path() / ("spacevla_trace_test_" + std::to_string(::getpid()) + ".jsonl");
