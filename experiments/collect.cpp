@@ -107,7 +107,7 @@ constexpr const char* kProprioConvention =
 std::string dataset_key(const CollectOptions& o) { return o.anchors ? o.dataset_name : o.dataset_name + "_no_anchors"; }
 
 // What shapes the data: a resumed collect must match it.
-bool dart_enabled(const CollectOptions& o) { return o.dart_sigma_m > 0 || o.dart_sigma_rad > 0; }
+bool dart_enabled(const CollectOptions& o) { return o.dart_sigma_m > 0 || o.dart_sigma_rad > 0 || o.dart_false_close > 0; }
 
 json config_json(const CollectOptions& o) {
   json config = {{"episodes", o.episodes},       {"seed", o.seed},           {"width", o.width},
@@ -120,6 +120,7 @@ json config_json(const CollectOptions& o) {
   if (dart_enabled(o)) {
     config["dart_sigma_m"] = o.dart_sigma_m;
     config["dart_sigma_rad"] = o.dart_sigma_rad;
+    if (o.dart_false_close > 0) config["dart_false_close"] = o.dart_false_close;
   }
   // Likewise recorded only when it differs from the expert's default.
   if (o.place_tolerance_m != sb::ExpertConfig{}.place_align_tol_m) config["place_tolerance_m"] = o.place_tolerance_m;
@@ -163,6 +164,9 @@ void validate(const CollectOptions& o) {
   if (!(o.dart_sigma_rad >= 0 && o.dart_sigma_rad <= 0.08)) {
     throw std::invalid_argument("--dart-sigma-rad: must be in [0, 0.08] rad");
   }
+  if (!(o.dart_false_close >= 0 && o.dart_false_close <= 1)) {
+    throw std::invalid_argument("--dart-false-close: must be a probability in [0, 1]");
+  }
   const sb::ExpertConfig expert_defaults;
   if (!(o.place_tolerance_m > 0 && o.place_tolerance_m <= expert_defaults.place_retry_m)) {
     char limit[32];
@@ -172,7 +176,7 @@ void validate(const CollectOptions& o) {
   }
   if (o.place_tolerance_m != expert_defaults.place_align_tol_m && !dart_enabled(o)) {
     throw std::invalid_argument("--place-tolerance: applies to the re-planning expert of DART collection only "
-                                "(set --dart-sigma-m / --dart-sigma-rad)");
+                                "(set --dart-sigma-m / --dart-sigma-rad / --dart-false-close)");
   }
   if (o.camera != "random") sb::parse_camera_motion(o.camera);  // throws naming the accepted ones
   loop::parse_mask_mode(o.mode);
@@ -249,6 +253,7 @@ class Worker {
     run.max_steps = options_.max_steps;
     run.noise.translation_sigma_m = options_.dart_sigma_m;
     run.noise.rotation_sigma_rad = options_.dart_sigma_rad;
+    run.noise.false_close_probability = options_.dart_false_close;
     run.noise.seed = options_.seed;
 
     fs::create_directories(dir / "frames" / "raw");

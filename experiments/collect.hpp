@@ -79,10 +79,15 @@ struct CollectOptions {
   int max_attempts = 3;
   double expert_step_m = kDemonstrationStepM;
   // DART: Gaussian noise added to the executed actions' translation (m) and rotation (rad) components
-  // (seeded per episode from the base seed and the episode's seed; the gripper never perturbed). The
-  // recorded action stays the expert's clean one: its correction from the perturbed state. 0: off.
+  // (seeded per episode from the base seed and the episode's seed; the gripper is perturbed only by
+  // dart_false_close). The recorded action stays the expert's clean one: its correction from the
+  // perturbed state. 0: off.
   double dart_sigma_m = 0;
   double dart_sigma_rad = 0;
+  // DART for the gripper (loop::ExecutionNoise's false close): the probability per episode of one
+  // premature close, executed near the part before the grasp while the labels stay the expert's
+  // (reopen, then on). 0: off. Recorded in collect_config.json only when on.
+  double dart_false_close = 0;
   // DART's re-planning expert, the last place_align_m of a placement: it descends only with the
   // object's footprint centre this close to the place point (ExpertConfig::place_align_tol_m).
   double place_tolerance_m = sim_backend::ExpertConfig{}.place_align_tol_m;

@@ -112,6 +112,12 @@ int main(int argc, char** argv) {
   collect_cmd->add_option("--dart-sigma-rad", collect.dart_sigma_rad,
                           "DART: std. deviation of the noise added to each executed rotation component, radians")
       ->capture_default_str();
+  collect_cmd->add_option("--dart-false-close", collect.dart_false_close,
+                          "DART for the gripper: probability per episode of one premature close, executed 1.5-5 cm "
+                          "from the grasp anchor before the grasp for 6 steps while the recorded labels stay the "
+                          "expert's (reopen in place, then on): the state a policy's early close leaves it in, "
+                          "and the way out (0: off)")
+      ->capture_default_str();
   collect_cmd->add_option("--place-tolerance", collect.place_tolerance_m,
                           "DART: in the last 2 cm of a placement the re-planning expert descends only with the object's "
                           "footprint centre this close to the place point, metres (at most 0.01, its touch-down retry "

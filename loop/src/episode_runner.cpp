@@ -27,7 +27,8 @@ namespace {
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 
 // The executed action under DART noise: translation and rotation components perturbed, each kept
-// within the controller's per-step clamp (so the noise itself never makes a step clamped).
+// within the controller's per-step clamp (so the noise itself never makes a step clamped); and the
+// episode's false close, if it draws one.
 class NoiseStream {
  public:
   NoiseStream(const ExecutionNoise& noise, uint64_t episode_seed, const sb::CartesianControllerConfig& limits)
@@ -35,8 +36,17 @@ class NoiseStream {
     std::seed_seq seq{static_cast<uint32_t>(noise.seed), static_cast<uint32_t>(noise.seed >> 32),
                       static_cast<uint32_t>(episode_seed), static_cast<uint32_t>(episode_seed >> 32), 0xDA27u};
     rng_.seed(seq);
+    if (noise.false_close_probability > 0) {
+      std::seed_seq close_seq{static_cast<uint32_t>(noise.seed), static_cast<uint32_t>(noise.seed >> 32),
+                              static_cast<uint32_t>(episode_seed), static_cast<uint32_t>(episode_seed >> 32), 0xFC105Eu};
+      std::mt19937_64 close_rng(close_seq);
+      std::uniform_real_distribution<double> u(0.0, 1.0);
+      false_close_left_ = u(close_rng) < noise.false_close_probability ? noise.false_close_steps : 0;
+      false_close_within_m_ = noise.false_close_min_m + u(close_rng) * (noise.false_close_max_m - noise.false_close_min_m);
+    }
   }
-  policy::Action apply(const policy::Action& clean) {
+  // to_grasp_m: the TCP's distance from the grasp anchor's centre; pre_grasp: before the grasp.
+  policy::Action apply(const policy::Action& clean, double to_grasp_m, bool pre_grasp) {
     policy::Action a = clean;
     for (int i = 0; i < 6; ++i) {
       const bool translation = i < 3;
@@ -44,7 +54,14 @@ class NoiseStream {
       const double limit = translation ? limits_.max_translation_m : limits_.max_rotation_rad;
       if (sigma > 0) a[i] = std::clamp(a[i] + sigma * normal_(rng_), -limit, limit);
     }
-    return a;  // a[6], the gripper, never perturbed
+    // Once started (near the part, the actor's gripper open), the false close runs its steps whatever
+    // the actor says: it is what a policy that closed there would do.
+    if (false_close_left_ > 0 && (closing_ || (pre_grasp && clean[6] >= 0.5 && to_grasp_m <= false_close_within_m_))) {
+      closing_ = true;
+      --false_close_left_;
+      a[6] = 0.0;
+    }
+    return a;
   }
 
  private:
@@ -52,6 +69,9 @@ class NoiseStream {
   sb::CartesianControllerConfig limits_;
   std::mt19937_64 rng_;
   std::normal_distribution<double> normal_{0.0, 1.0};
+  int false_close_left_ = 0;          // executed-closed steps still to come (0: none this episode)
+  double false_close_within_m_ = 0;   // this episode's trigger distance
+  bool closing_ = false;
 };
 
 std::string error_text(const std::exception_ptr& e) {
@@ -192,7 +212,13 @@ EpisodeOutcome EpisodeRunner::run(const sb::EpisodeConfig& config, ActionSource&
         if (!ask(*options.labeller, "labeller ", &record.label)) break;
         record.labeller_phase = options.labeller->phase();
       }
-      record.executed = noise ? noise->apply(clean) : clean;
+      if (noise) {
+        const Eigen::Vector3d p_world_grasp = obs->T_world_object * sim_.episode().anchors.p_object_grasp;
+        record.executed = noise->apply(clean, (obs->T_world_tcp.translation() - p_world_grasp).norm(),
+                                       stage == policy::TaskStage::kPreGrasp);
+      } else {
+        record.executed = clean;
+      }
       record.has_action = true;
       record.act_ms = ms_since(t0);
     } else {

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "spacevla/loop/anchor_marker.hpp"
+#include "spacevla/loop/episode_runner.hpp"
 #include "collect.hpp"
 #include "dataset_stats.hpp"
 #include "episode_json.hpp"
@@ -415,6 +416,9 @@ TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
   o.place_tolerance_m = 0.02;
   EXPECT_NE(message(o).find("--place-tolerance: must be in (0, 0.01]"), std::string::npos) << message(o);
   o = small("bad", 1);
+  o.dart_false_close = 1.5;
+  EXPECT_NE(message(o).find("--dart-false-close: must be a probability in [0, 1]"), std::string::npos) << message(o);
+  o = small("bad", 1);
   o.place_tolerance_m = 0.01;  // without DART: the default expert never re-plans a placement
   EXPECT_NE(message(o).find("--place-tolerance: applies to the re-planning expert of DART"), std::string::npos)
       << message(o);
@@ -434,6 +438,7 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   EXPECT_EQ(config["dart_sigma_m"], 0.002);
   EXPECT_EQ(config["dart_sigma_rad"], 0.01);
   EXPECT_FALSE(config.contains("place_tolerance_m")) << "the default is not recorded (older datasets resume as they are)";
+  EXPECT_FALSE(config.contains("dart_false_close")) << "off is not recorded";
   const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
   ASSERT_EQ(dirs.size(), 1u);
   const std::vector<json> rows = read_jsonl(dirs.begin()->second / "trajectory.jsonl");
@@ -467,5 +472,35 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   other = o;
   other.place_tolerance_m = 0.01;
   EXPECT_THROW(ex::run_collect(other), std::runtime_error);
+  other = o;
+  other.dart_false_close = 0.5;
+  EXPECT_THROW(ex::run_collect(other), std::runtime_error);
+  fs::remove_all(o.out_dir);
+}
+
+// DART for the gripper: the false close is executed (executed_action's gripper closed) while the
+// recorded and training labels stay the expert's open gripper; recorded in the options.
+TEST(Collect, AFalseCloseIsExecutedWhileTheLabelsStayOpen) {
+  ex::CollectOptions o = small("false_close", 1);
+  o.anchors = false;
+  o.camera = "static";
+  o.dart_false_close = 1;  // every episode: without Gaussian noise (the expert still re-plans)
+  o.max_attempts = 1;
+  ex::run_collect(o);
+  const json config = read_json(fs::path(o.out_dir) / "collect_config.json");
+  EXPECT_EQ(config["dart_false_close"], 1.0);
+  EXPECT_EQ(config["dart_sigma_m"], 0.0);
+  const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
+  ASSERT_EQ(dirs.size(), 1u);
+  int closed_open = 0;
+  for (const json& row : read_jsonl(dirs.begin()->second / "trajectory.jsonl")) {
+    if (row["action"].is_null()) continue;
+    const std::vector<double> label = row["action"].get<std::vector<double>>();
+    const std::vector<double> executed = row["executed_action"].get<std::vector<double>>();
+    for (int i = 0; i < 6; ++i) EXPECT_EQ(executed[i], label[i]) << "no Gaussian noise asked for";
+    if (executed[6] == 0.0 && label[6] == 1.0) ++closed_open;
+    else EXPECT_EQ(executed[6], label[6]) << "step " << row["step"];
+  }
+  EXPECT_EQ(closed_open, spacevla::loop::ExecutionNoise{}.false_close_steps);
   fs::remove_all(o.out_dir);
 }

@@ -384,6 +384,82 @@ TEST(EpisodeRunner, DartNoisePerturbsTheExecutedActionsReproduciblyAndKeepsTheLa
   EXPECT_NE(run_expert(seed, other, 40).executed, a.executed);
 }
 
+// DART for the gripper: one false close per episode, near the part before the grasp, executed for
+// its steps while the labels stay the re-planning expert's ("open"); the expert reopens, grasps and
+// places. Its draws are a stream of their own: the translation / rotation noise is unchanged.
+TEST(EpisodeRunner, AFalseCloseIsExecutedNearThePartWhileTheExpertLabelsTheReopening) {
+  sb::ExpertConfig measured;  // collect's DART expert
+  measured.plan_from_measured = true;
+  measured.max_step_m = 0.007;
+  loop::ExecutionNoise noise;
+  noise.translation_sigma_m = 0.002;
+  noise.rotation_sigma_rad = 0.01;
+  noise.seed = 3;
+  loop::ExecutionNoise with_close = noise;
+  with_close.false_close_probability = 1;
+  for (uint64_t seed : {1000u, 1003u, 1004u}) {
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.width = config.height = 16;
+    struct Step {
+      pol::Action executed, label;
+      pol::TaskStage stage;
+      double to_grasp_m, opening;
+    };
+    auto run = [&](const loop::ExecutionNoise& n) {
+      loop::ExpertSource expert(measured);
+      loop::RunOptions options;
+      options.noise = n;
+      std::vector<Step> steps;
+      const loop::EpisodeOutcome out =
+          loop::EpisodeRunner(simulator(), nullptr).run(config, expert, options, [&](const loop::StepRecord& r) {
+            if (!r.has_action) return;
+            const Eigen::Vector3d p_grasp = r.obs.T_world_object * simulator().episode().anchors.p_object_grasp;
+            steps.push_back({r.executed, r.label, r.stage, (r.obs.T_world_tcp.translation() - p_grasp).norm(),
+                             r.obs.gripper_opening});
+          });
+      return std::make_pair(out, steps);
+    };
+    const auto [out, steps] = run(with_close);
+    SCOPED_TRACE("seed " + std::to_string(seed) + ": " + simulator().episode().object + " " +
+                 simulator().episode().affordance);
+    EXPECT_TRUE(out.clean_success()) << loop::to_string(out.reason) << " " << out.message << " disturbed "
+                                     << out.disturbed_before_grasp << " placed " << out.events.place_success;
+    // Exactly one run of false_close_steps executed-closed steps whose labels say open.
+    std::vector<size_t> perturbed;
+    for (size_t k = 0; k < steps.size(); ++k)
+      if (steps[k].executed[6] != steps[k].label[6]) perturbed.push_back(k);
+    ASSERT_EQ(perturbed.size(), static_cast<size_t>(with_close.false_close_steps));
+    EXPECT_EQ(perturbed.back() - perturbed.front() + 1, perturbed.size()) << "one run of consecutive steps";
+    const size_t first = perturbed.front();
+    for (size_t k : perturbed) {
+      EXPECT_EQ(steps[k].executed[6], 0.0);
+      EXPECT_EQ(steps[k].label[6], 1.0);
+      EXPECT_EQ(steps[k].stage, pol::TaskStage::kPreGrasp);
+    }
+    // It starts at the first step within the drawn distance (so inside [min, max], and not before).
+    EXPECT_LE(steps[first].to_grasp_m, with_close.false_close_max_m + 1e-9);
+    EXPECT_GE(steps[first].to_grasp_m, with_close.false_close_min_m - 0.01);  // a step moves <= ~1 cm
+    for (size_t k = 0; k < first; ++k) EXPECT_GT(steps[k].to_grasp_m, with_close.false_close_min_m);
+    // The gripper did close, and the labels reopen it before the grasp.
+    double least_opening = 1;
+    size_t reopened = 0;
+    for (size_t k = first; k < steps.size() && steps[k].stage == pol::TaskStage::kPreGrasp; ++k) {
+      least_opening = std::min(least_opening, steps[k].opening);
+      if (least_opening < 0.6 && steps[k].opening >= measured.open_enough && reopened == 0) reopened = k;
+    }
+    EXPECT_LT(least_opening, 0.6);
+    EXPECT_GT(reopened, perturbed.back()) << "reopened before the grasp";
+    // The same translation / rotation noise samples as without the false close.
+    const auto [plain_out, plain] = run(noise);
+    const size_t n = std::min(plain.size(), steps.size());
+    for (size_t k = 0; k < n; ++k)
+      for (int i = 0; i < 6; ++i)
+        ASSERT_NEAR(steps[k].executed[i] - steps[k].label[i], plain[k].executed[i] - plain[k].label[i], 1e-12)
+            << "step " << k << " component " << i;
+  }
+}
+
 // HoldPolicy, recording the inputs the PolicySource built for it.
 class RecordingHold final : public pol::Policy {
  public:

@@ -43,15 +43,28 @@ inline constexpr double kDisturbance_m = 0.01;
 inline constexpr double kDisturbance_rad = 0.1;
 
 // DART (Laskey et al. 2017): the executed action = the actor's action + N(0, sigma) per translation
-// and rotation component, clipped into the controller's per-step limits; the gripper is never
-// perturbed. The noise stream is seeded from (seed, the episode's seed), so an episode's noise is
+// and rotation component, clipped into the controller's per-step limits; the gripper is perturbed
+// only by a false close (below). The noise stream is seeded from (seed, the episode's seed), so an episode's noise is
 // reproducible. The step's label stays the clean action: the demonstrator's correction from the
 // perturbed state.
+//
+// A false close, DART for the gripper: with false_close_probability per episode, once, before the
+// grasp, the executed gripper is closed for false_close_steps steps from the first step at which the
+// TCP is within a distance drawn uniformly from [false_close_min_m, false_close_max_m] of the grasp
+// anchor's centre and the actor's own gripper is open. The labels stay the actor's: a re-planning
+// expert's "open (in place), then on", so the data holds the state a policy's premature close
+// leaves it in (closed on nothing, beside the part) and the way out of it, which clean
+// demonstrations never show. Its draws use a stream of their own: the translation and rotation
+// noise of an episode is the same with or without it.
 struct ExecutionNoise {
   double translation_sigma_m = 0;
   double rotation_sigma_rad = 0;
+  double false_close_probability = 0;
+  int false_close_steps = 6;
+  double false_close_min_m = 0.02;
+  double false_close_max_m = 0.08;
   uint64_t seed = 0;
-  bool enabled() const { return translation_sigma_m > 0 || rotation_sigma_rad > 0; }
+  bool enabled() const { return translation_sigma_m > 0 || rotation_sigma_rad > 0 || false_close_probability > 0; }
 };
 
 struct RunOptions {
