@@ -119,7 +119,6 @@ sim_backend::EpisodeConfig episode_config(const ClosedLoopOptions& o, uint64_t s
   return c;
 }
 
-
 // The TCP against the grasp anchor over an episode.
 struct GripperTrack {
   double closest_m = -1;

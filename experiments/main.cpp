@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "spacevla/loop/anchor_client.hpp"
+#include "spacevla/loop/episode_runner.hpp"
 #include "anchors_cli.hpp"
 #include "collect.hpp"
 #include "demo.hpp"
@@ -112,12 +113,18 @@ int main(int argc, char** argv) {
   collect_cmd->add_option("--dart-sigma-rad", collect.dart_sigma_rad,
                           "DART: std. deviation of the noise added to each executed rotation component, radians")
       ->capture_default_str();
-  collect_cmd->add_option("--dart-false-close", collect.dart_false_close,
-                          "DART for the gripper: probability per episode of one premature close, executed 1.5-5 cm "
-                          "from the grasp anchor before the grasp for 6 steps while the recorded labels stay the "
-                          "expert's (reopen in place, then on): the state a policy's early close leaves it in, "
-                          "and the way out (0: off)")
-      ->capture_default_str();
+  const std::string false_close_help = [] {
+    const spacevla::loop::ExecutionNoise n;
+    char text[400];
+    std::snprintf(text, sizeof text,
+                  "DART for the gripper: probability per episode of one premature close, executed %g-%g cm from "
+                  "the grasp anchor before the grasp for %d steps while the recorded labels stay the expert's "
+                  "(reopen in place, then on): the state a policy's early close leaves it in, and the way out "
+                  "(0: off)",
+                  100 * n.false_close_min_m, 100 * n.false_close_max_m, n.false_close_steps);
+    return std::string(text);
+  }();
+  collect_cmd->add_option("--dart-false-close", collect.dart_false_close, false_close_help)->capture_default_str();
   collect_cmd->add_option("--place-tolerance", collect.place_tolerance_m,
                           "DART: in the last 2 cm of a placement the re-planning expert descends only with the object's "
                           "footprint centre this close to the place point, metres (at most 0.01, its touch-down retry "

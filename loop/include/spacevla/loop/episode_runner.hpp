@@ -44,9 +44,9 @@ inline constexpr double kDisturbance_rad = 0.1;
 
 // DART (Laskey et al. 2017): the executed action = the actor's action + N(0, sigma) per translation
 // and rotation component, clipped into the controller's per-step limits; the gripper is perturbed
-// only by a false close (below). The noise stream is seeded from (seed, the episode's seed), so an episode's noise is
-// reproducible. The step's label stays the clean action: the demonstrator's correction from the
-// perturbed state.
+// only by a false close (below). The noise stream is seeded from (seed, the episode's seed), so an
+// episode's noise is reproducible. The step's label stays the clean action: the demonstrator's
+// correction from the perturbed state.
 //
 // A false close, DART for the gripper: with false_close_probability per episode, once, before the
 // grasp, the executed gripper is closed for false_close_steps steps from the first step at which the
