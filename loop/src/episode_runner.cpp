@@ -33,13 +33,10 @@ class NoiseStream {
  public:
   NoiseStream(const ExecutionNoise& noise, uint64_t episode_seed, const sb::CartesianControllerConfig& limits)
       : noise_(noise), limits_(limits) {
-    std::seed_seq seq{static_cast<uint32_t>(noise.seed), static_cast<uint32_t>(noise.seed >> 32),
-                      static_cast<uint32_t>(episode_seed), static_cast<uint32_t>(episode_seed >> 32), 0xDA27u};
-    rng_.seed(seq);
+    seed(rng_, noise.seed, episode_seed, 0xDA27u);
     if (noise.false_close_probability > 0) {
-      std::seed_seq close_seq{static_cast<uint32_t>(noise.seed), static_cast<uint32_t>(noise.seed >> 32),
-                              static_cast<uint32_t>(episode_seed), static_cast<uint32_t>(episode_seed >> 32), 0xFC105Eu};
-      std::mt19937_64 close_rng(close_seq);
+      std::mt19937_64 close_rng;
+      seed(close_rng, noise.seed, episode_seed, 0xFC105Eu);
       std::uniform_real_distribution<double> u(0.0, 1.0);
       false_close_left_ = u(close_rng) < noise.false_close_probability ? noise.false_close_steps : 0;
       false_close_within_m_ = noise.false_close_min_m + u(close_rng) * (noise.false_close_max_m - noise.false_close_min_m);
@@ -65,6 +62,12 @@ class NoiseStream {
   }
 
  private:
+  // One stream per (noise seed, episode seed, tag): the tag keeps the streams apart.
+  static void seed(std::mt19937_64& rng, uint64_t noise_seed, uint64_t episode_seed, uint32_t tag) {
+    std::seed_seq seq{static_cast<uint32_t>(noise_seed), static_cast<uint32_t>(noise_seed >> 32),
+                      static_cast<uint32_t>(episode_seed), static_cast<uint32_t>(episode_seed >> 32), tag};
+    rng.seed(seq);
+  }
   ExecutionNoise noise_;
   sb::CartesianControllerConfig limits_;
   std::mt19937_64 rng_;
