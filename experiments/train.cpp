@@ -180,6 +180,7 @@ int run_train(const TrainCommandOptions& o) {
                 {"contrast", o.train.contrast},
                 {"sigma_bins", o.train.sigma_bins},
                 {"gripper_change_weight", o.train.gripper_change_weight},
+                {"tilt_weight", o.train.tilt_weight},
                 {"seed", o.train.seed},
                 {"threads", o.threads}}},
               {"train_frames", trainer.data().frames(true)},

@@ -236,6 +236,67 @@ TEST(TinyVlaTrainer, GripperChangeWeightMovesTheCloseDecision) {
   EXPECT_GT(plain - weighted, 0.25f);
 }
 
+// --tilt-weight: where the same state is labelled "tilt" (roll and yaw at 0.06 rad, the expert's
+// per-step limit) once in 4 frames and "no turn" otherwise, the plain loss's best roll is a quarter
+// of the tilt (normalised: 0.6 -> 0.15); with the tilting labels' roll and pitch weighted 8x it is
+// 8 / (8 + 3) of it (0.44). Yaw is not a tilt: its weight, and so its decoded value, stays.
+TEST(TinyVlaTrainer, TiltWeightMovesOnlyTheTiltingRollAndPitch) {
+  auto decoded = [](double weight) {
+    LoadedDataset data;
+    data.unnorm_key = "test_key";
+    data.statistics_json = statistics_json("test_key");
+    data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+    for (int e = 0; e < 8; ++e) {
+      EpisodeFrames ep;
+      ep.name = "synthetic-" + std::to_string(e);
+      ep.instruction = "Pick up the object by the green region";
+      ep.train = e < 7;
+      for (int t = 0; t < 40; ++t) {
+        ep.images.push_back(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)));
+        Proprio p{};
+        p[kProprioGripper] = 1.0f;
+        ep.proprio.push_back(p);
+        const double turn = t % 4 == 0 ? 0.06 : 0.0;
+        ep.labels.push_back(policy::Action{0, 0, 0, turn, 0, turn, 1.0});
+        ep.stages.push_back(policy::TaskStage::kPreGrasp);
+        ep.keypoint_targets.push_back(no_keypoint_targets());
+      }
+      data.episodes.push_back(std::move(ep));
+    }
+    Trainer trainer(small_checkpoint().config, std::move(data), 5);
+    TrainOptions o;
+    o.epochs = 15;
+    o.batch = 32;
+    o.learning_rate = 3e-3;
+    o.final_learning_rate = 1e-3;
+    o.keypoint_weight = 0;
+    o.shift_px = 0;
+    o.tilt_weight = weight;
+    trainer.train(o);
+    trainer.net()->eval();
+    torch::NoGradGuard no_grad;
+    auto image_u8 = torch::empty({1, 3, 32, 32}, torch::kUInt8);
+    put_image(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)), 0, image_u8);
+    Proprio raw{};
+    raw[kProprioGripper] = 1.0f;
+    Proprio n = trainer.checkpoint().proprio.apply(raw);
+    auto words = trainer.checkpoint().vocab.encode("Pick up the object by the green region");
+    const auto logits = trainer.net()->forward(
+        to_float_image(image_u8), torch::from_blob(n.data(), {1, kProprioDims}).clone(),
+        torch::from_blob(words.data(), {1, static_cast<int64_t>(words.size())}, torch::kInt64).clone());
+    const auto a = decode_expectation(logits)[0][0];
+    return std::pair<float, float>{a[policy::kDroll].item<float>(), a[policy::kDyaw].item<float>()};
+  };
+  const auto [plain_roll, plain_yaw] = decoded(1.0);
+  const auto [weighted_roll, weighted_yaw] = decoded(8.0);
+  std::printf("decoded (normalised) roll: plain %.3f, tilt-weighted %.3f; yaw %.3f, %.3f\n", plain_roll, weighted_roll,
+              plain_yaw, weighted_yaw);
+  EXPECT_LT(plain_roll, 0.28f);
+  EXPECT_GT(weighted_roll, 0.30f);
+  EXPECT_GT(weighted_roll - plain_roll, 0.12f);
+  EXPECT_LT(std::abs(weighted_yaw - plain_yaw), 0.08f);  // yaw is not a tilt: unweighted in both
+}
+
 TEST(InstructionVocab, WordsUnknownWordsAndRoundTrip) {
   InstructionVocab v;
   v.add("Pick up the object by the GREEN region.");

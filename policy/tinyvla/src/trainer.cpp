@@ -94,7 +94,7 @@ void Trainer::add_episode(EpisodeFrames episode) {
 void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& out) {
   const int64_t B = static_cast<int64_t>(batch.size());
   const int S = config_.image_size, K = config_.chunk, F = config_.fovea_size;
-  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change] = out;
+  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt] = out;
   images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
   fovea_u8 = F > 0 ? torch::empty({B, 3, F, F}, torch::kUInt8) : torch::Tensor();
   fovea_marks = F > 0 ? torch::empty({B, 4}, torch::kFloat) : torch::Tensor();
@@ -105,6 +105,8 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
   marks = torch::empty({B, 2 * kKeypointTargets}, torch::kFloat);
   gripper_change = torch::zeros({B, K}, torch::kFloat);
   auto g_acc = gripper_change.accessor<float, 2>();
+  tilt = torch::zeros({B, K}, torch::kFloat);
+  auto tilt_acc = tilt.accessor<float, 2>();
   auto m_acc = marks.accessor<float, 2>();
   auto p_acc = proprio.accessor<float, 2>();
   auto w_acc = words.accessor<int64_t, 2>();
@@ -159,6 +161,8 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
       const bool label_open = ep.labels[tk][policy::kGripper] >= 0.5;
       const bool state_open = ep.proprio[static_cast<std::size_t>(t)][kProprioGripper] >= 0.5f;
       g_acc[b][k] = label_open != state_open ? 1.0f : 0.0f;
+      const auto& raw = ep.labels[tk];
+      tilt_acc[b][k] = std::max(std::abs(raw[policy::kDroll]), std::abs(raw[policy::kDpitch])) >= kTiltLabelMinRad ? 1.0f : 0.0f;
     }
   }
 }
@@ -229,7 +233,7 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
                                order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
       Batch in;
       fill_batch(batch, true, in);
-      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change] = in;
+      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt] = in;
       auto images = to_float_image(images_u8);
       const int64_t B = images.size(0);
       std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
@@ -251,6 +255,11 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         // Only the gripper's term changes: (w - 1) x its cross-entropy where the label changes the state.
         const auto extra = (options.gripper_change_weight - 1.0) * gripper_change * ce.select(2, policy::kGripper);
         loss = loss + extra.sum() / double(ce.numel());
+      }
+      if (options.tilt_weight != 1.0) {
+        // Only roll and pitch change, and only where the label tilts the tool (a side grasp's tilt).
+        const auto tilt_ce = ce.select(2, policy::kDroll) + ce.select(2, policy::kDpitch);
+        loss = loss + (options.tilt_weight - 1.0) * (tilt * tilt_ce).sum() / double(ce.numel());
       }
       if (options.keypoint_weight > 0) {
         auto kl = mark_heatmap_loss(log_maps, marks);
@@ -338,7 +347,7 @@ EpochRecord Trainer::validate() {
     }
     Batch in;
     fill_batch(batch, false, in);
-    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change] = in;
+    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt] = in;
     auto logits = net_->forward(to_float_image(images_u8), depth,
                                 fovea_u8.defined() ? to_float_image(fovea_u8) : torch::Tensor(), proprio, words);
     const torch::Tensor keypoints_xy = net_->last_keypoints();

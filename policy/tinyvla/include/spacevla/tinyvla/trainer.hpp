@@ -5,6 +5,7 @@
 // (features.hpp KeypointTargets; mark_heatmap_loss) and, for a fovea network, the same loss putting the
 // fovea's keypoints 0 / 1 on the marks in window coordinates (train_keypoint_loss is their sum), the
 // gripper's term weighted gripper_change_weight x where the label changes the gripper's state,
+// roll's and pitch's weighted tilt_weight x where the label tilts the tool,
 // random-shift (±shift_px,
 // border replicated) and mild brightness / contrast augmentation (no hue jitter: it would confuse the
 // green and blue marks), per-epoch validation on the val split:
@@ -51,9 +52,20 @@ struct TrainOptions {
   // frame per demonstration among ~120, and a policy at the grasp pose that never closes is what the
   // traces show (docs/DESIGN.md §3). 1: every frame alike.
   double gripper_change_weight = 1.0;
+  // Weight of the roll and pitch losses where the label tilts the tool (|droll| or |dpitch| at least
+  // kTiltLabelMinRad: a side grasp's tilt; top-down grasps turn about z). Why: a side grasp is
+  // decided in the first step, from the initial frame, and a policy that starts its tilt hesitantly
+  // (an expected roll of a third of the limit) misses the grasp (docs/DESIGN.md §3). 1: every frame alike.
+  double tilt_weight = 1.0;
   int val_stride = 2;
   uint64_t seed = 0;
 };
+
+// The expert tilts a side grasp at the controller's per-step limit (0.06 rad). Measured on 200 DART
+// episodes (collect --dart-sigma-rad 0.02): of the labels whose |roll| or |pitch| is at least this,
+// 1,549 are side grasps' (18 % of their frames) and 400 top-down grasps' corrections (1.9 %); at
+// 0.03 the top-down ones would be 25 % of their frames.
+inline constexpr double kTiltLabelMinRad = 0.055;
 
 struct EpochRecord {
   int epoch = 0;        // 1-based, counted over all train() calls
@@ -128,6 +140,7 @@ class Trainer {
   struct Batch {
     torch::Tensor images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks;
     torch::Tensor gripper_change;  // (B, chunk) 1 where the label's gripper differs from the state's, else 0
+    torch::Tensor tilt;            // (B, chunk) 1 where the label's |roll| or |pitch| >= kTiltLabelMinRad, else 0
   };
   // depth, fovea_u8 and fovea_marks ((B, 4): grasp and place mark in window coordinates): undefined
   // unless the network takes them.
