@@ -193,11 +193,11 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--gripper-change-weight", train.train.gripper_change_weight,
                         "weight of the gripper's loss where its label differs from the gripper's state (the start of "
                         "a close or a release; 1: like every other frame)")
-      ->capture_default_str();
+      ->check(CLI::Range(0.0, 100.0))->capture_default_str();
   train_cmd->add_option("--tilt-weight", train.train.tilt_weight,
                         "weight of the roll and pitch losses where the label tilts the tool (|droll| or |dpitch| of "
                         "at least 0.055 rad: a side grasp's tilt, at the 0.06 rad step limit; 1: like every other frame)")
-      ->capture_default_str();
+      ->check(CLI::Range(0.0, 100.0))->capture_default_str();
   train_cmd->add_option("--fovea", train.model.fovea_size,
                         "also feed a window of this many full-frame pixels around the TCP's image (the measured TCP "
                         "projected through the recording camera; 0: none, 64 is about 25 cm on the table) to a second "

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
 
@@ -177,55 +178,67 @@ TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
   EXPECT_EQ(after.place_mark_error_px, -1);  // no frame shows a place mark
 }
 
+// Trains the small network on 8 episodes of one state (the same frame, the gripper open) whose
+// label at step t is label(t), with `tune` applied to the options, and decodes that state's chunk[0]
+// by expectation (normalised units; the gripper raw).
+namespace {
+torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& label,
+                                   const std::function<void(TrainOptions&)>& tune) {
+  LoadedDataset data;
+  data.unnorm_key = "test_key";
+  data.statistics_json = statistics_json("test_key");
+  data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+  for (int e = 0; e < 8; ++e) {
+    EpisodeFrames ep;
+    ep.name = "synthetic-" + std::to_string(e);
+    ep.instruction = "Pick up the object by the green region";
+    ep.train = e < 7;
+    for (int t = 0; t < 40; ++t) {
+      ep.images.push_back(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)));
+      Proprio p{};
+      p[kProprioGripper] = 1.0f;  // open in every frame
+      ep.proprio.push_back(p);
+      ep.labels.push_back(label(t));
+      ep.stages.push_back(policy::TaskStage::kPreGrasp);
+      ep.keypoint_targets.push_back(no_keypoint_targets());
+    }
+    data.episodes.push_back(std::move(ep));
+  }
+  Trainer trainer(small_checkpoint().config, std::move(data), 5);
+  TrainOptions o;
+  o.epochs = 15;
+  o.batch = 32;
+  o.learning_rate = 3e-3;
+  o.final_learning_rate = 1e-3;
+  o.keypoint_weight = 0;
+  o.shift_px = 0;
+  tune(o);
+  trainer.train(o);
+  trainer.net()->eval();
+  torch::NoGradGuard no_grad;
+  // The training frames' exact input.
+  auto image_u8 = torch::empty({1, 3, 32, 32}, torch::kUInt8);
+  put_image(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)), 0, image_u8);
+  Proprio raw{};
+  raw[kProprioGripper] = 1.0f;
+  Proprio n = trainer.checkpoint().proprio.apply(raw);
+  auto words = trainer.checkpoint().vocab.encode("Pick up the object by the green region");
+  const auto logits = trainer.net()->forward(
+      to_float_image(image_u8), torch::from_blob(n.data(), {1, kProprioDims}).clone(),
+      torch::from_blob(words.data(), {1, static_cast<int64_t>(words.size())}, torch::kInt64).clone());
+  return decode_expectation(logits)[0][0];
+}
+}  // namespace
+
 // --gripper-change-weight: where the same state (gripper open) is labelled "open" 3 times in 4 and
 // "close" once, the plain loss's best gripper is 0.75 open; with the close-from-open labels weighted
 // 8x it is 3 / (3 + 8) = 0.27, so the snapped command flips to "close". The weight moves exactly the
 // frames whose label changes the gripper's state.
 TEST(TinyVlaTrainer, GripperChangeWeightMovesTheCloseDecision) {
   auto decoded_gripper = [](double weight) {
-    LoadedDataset data;
-    data.unnorm_key = "test_key";
-    data.statistics_json = statistics_json("test_key");
-    data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
-    for (int e = 0; e < 8; ++e) {
-      EpisodeFrames ep;
-      ep.name = "synthetic-" + std::to_string(e);
-      ep.instruction = "Pick up the object by the green region";
-      ep.train = e < 7;
-      for (int t = 0; t < 40; ++t) {
-        ep.images.push_back(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)));
-        Proprio p{};
-        p[kProprioGripper] = 1.0f;  // open in every frame
-        ep.proprio.push_back(p);
-        ep.labels.push_back(policy::Action{0, 0, 0, 0, 0, 0, t % 4 == 0 ? 0.0 : 1.0});
-        ep.stages.push_back(policy::TaskStage::kPreGrasp);
-        ep.keypoint_targets.push_back(no_keypoint_targets());
-      }
-      data.episodes.push_back(std::move(ep));
-    }
-    Trainer trainer(small_checkpoint().config, std::move(data), 5);
-    TrainOptions o;
-    o.epochs = 15;
-    o.batch = 32;
-    o.learning_rate = 3e-3;
-    o.final_learning_rate = 1e-3;
-    o.keypoint_weight = 0;
-    o.shift_px = 0;
-    o.gripper_change_weight = weight;
-    trainer.train(o);
-    trainer.net()->eval();
-    torch::NoGradGuard no_grad;
-    // The training frames' exact input.
-    auto image_u8 = torch::empty({1, 3, 32, 32}, torch::kUInt8);
-    put_image(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)), 0, image_u8);
-    Proprio raw{};
-    raw[kProprioGripper] = 1.0f;
-    Proprio n = trainer.checkpoint().proprio.apply(raw);
-    auto words = trainer.checkpoint().vocab.encode("Pick up the object by the green region");
-    const auto logits = trainer.net()->forward(
-        to_float_image(image_u8), torch::from_blob(n.data(), {1, kProprioDims}).clone(),
-        torch::from_blob(words.data(), {1, static_cast<int64_t>(words.size())}, torch::kInt64).clone());
-    return decode_expectation(logits)[0][0][policy::kGripper].item<float>();
+    const auto a = decoded_on_one_state([](int t) { return policy::Action{0, 0, 0, 0, 0, 0, t % 4 == 0 ? 0.0 : 1.0}; },
+                                        [&](TrainOptions& o) { o.gripper_change_weight = weight; });
+    return a[policy::kGripper].item<float>();
   };
   const float plain = decoded_gripper(1.0), weighted = decoded_gripper(8.0);
   std::printf("decoded gripper: plain %.3f, change-weighted %.3f\n", plain, weighted);
@@ -242,55 +255,19 @@ TEST(TinyVlaTrainer, GripperChangeWeightMovesTheCloseDecision) {
 // 8 / (8 + 3) of it (0.44). Yaw is not a tilt: its weight, and so its decoded value, stays.
 TEST(TinyVlaTrainer, TiltWeightMovesOnlyTheTiltingRollAndPitch) {
   auto decoded = [](double weight) {
-    LoadedDataset data;
-    data.unnorm_key = "test_key";
-    data.statistics_json = statistics_json("test_key");
-    data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
-    for (int e = 0; e < 8; ++e) {
-      EpisodeFrames ep;
-      ep.name = "synthetic-" + std::to_string(e);
-      ep.instruction = "Pick up the object by the green region";
-      ep.train = e < 7;
-      for (int t = 0; t < 40; ++t) {
-        ep.images.push_back(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)));
-        Proprio p{};
-        p[kProprioGripper] = 1.0f;
-        ep.proprio.push_back(p);
-        const double turn = t % 4 == 0 ? 0.06 : 0.0;
-        ep.labels.push_back(policy::Action{0, 0, 0, turn, 0, turn, 1.0});
-        ep.stages.push_back(policy::TaskStage::kPreGrasp);
-        ep.keypoint_targets.push_back(no_keypoint_targets());
-      }
-      data.episodes.push_back(std::move(ep));
-    }
-    Trainer trainer(small_checkpoint().config, std::move(data), 5);
-    TrainOptions o;
-    o.epochs = 15;
-    o.batch = 32;
-    o.learning_rate = 3e-3;
-    o.final_learning_rate = 1e-3;
-    o.keypoint_weight = 0;
-    o.shift_px = 0;
-    o.tilt_weight = weight;
-    trainer.train(o);
-    trainer.net()->eval();
-    torch::NoGradGuard no_grad;
-    auto image_u8 = torch::empty({1, 3, 32, 32}, torch::kUInt8);
-    put_image(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)), 0, image_u8);
-    Proprio raw{};
-    raw[kProprioGripper] = 1.0f;
-    Proprio n = trainer.checkpoint().proprio.apply(raw);
-    auto words = trainer.checkpoint().vocab.encode("Pick up the object by the green region");
-    const auto logits = trainer.net()->forward(
-        to_float_image(image_u8), torch::from_blob(n.data(), {1, kProprioDims}).clone(),
-        torch::from_blob(words.data(), {1, static_cast<int64_t>(words.size())}, torch::kInt64).clone());
-    const auto a = decode_expectation(logits)[0][0];
+    const auto a = decoded_on_one_state(
+        [](int t) {
+          const double turn = t % 4 == 0 ? 0.06 : 0.0;
+          return policy::Action{0, 0, 0, turn, 0, turn, 1.0};
+        },
+        [&](TrainOptions& o) { o.tilt_weight = weight; });
     return std::pair<float, float>{a[policy::kDroll].item<float>(), a[policy::kDyaw].item<float>()};
   };
   const auto [plain_roll, plain_yaw] = decoded(1.0);
   const auto [weighted_roll, weighted_yaw] = decoded(8.0);
   std::printf("decoded (normalised) roll: plain %.3f, tilt-weighted %.3f; yaw %.3f, %.3f\n", plain_roll, weighted_roll,
               plain_yaw, weighted_yaw);
+  // Measured 0.146 and 0.433 (theory 0.15, 0.44); yaw 0.149 and 0.154.
   EXPECT_LT(plain_roll, 0.28f);
   EXPECT_GT(weighted_roll, 0.30f);
   EXPECT_GT(weighted_roll - plain_roll, 0.12f);

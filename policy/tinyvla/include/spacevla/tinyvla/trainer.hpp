@@ -55,7 +55,8 @@ struct TrainOptions {
   // Weight of the roll and pitch losses where the label tilts the tool (|droll| or |dpitch| at least
   // kTiltLabelMinRad: a side grasp's tilt; top-down grasps turn about z). Why: a side grasp is
   // decided in the first step, from the initial frame, and a policy that starts its tilt hesitantly
-  // (an expected roll of a third of the limit) misses the grasp (docs/DESIGN.md §3). 1: every frame alike.
+  // (an expected roll of a third of the limit) misses the grasp. Measured at 4: more first steps at
+  // the limit, no more side grasps completed (docs/DESIGN.md §3). 1: every frame alike.
   double tilt_weight = 1.0;
   int val_stride = 2;
   uint64_t seed = 0;
