@@ -15,6 +15,7 @@
 #include "closed_loop.hpp"
 #include "collect.hpp"
 #include "spacevla/policy/hold_policy.hpp"
+#include "spacevla/tinyvla/dataset.hpp"
 #include "spacevla/tinyvla/tinyvla_policy.hpp"
 #include "train.hpp"
 
@@ -315,6 +316,41 @@ TEST(Train, WithAFoveaGrowsFromACheckpointActsAndRunsDagger) {
   EXPECT_NE(bad.episodes[0].message.find("image: 48x48"), std::string::npos) << bad.episodes[0].message;
   fs::remove_all(t.out_dir);
   fs::remove_all(plain.out_dir);
+}
+
+// collect lists an episode whose every attempt failed as "excluded": neither trained on nor validated
+// on (the loader once read it as a val episode, so failed demonstrations entered the val figures).
+TEST(Train, ExcludedEpisodesAreNeitherTrainNorValAndAnUnknownSplitIsNamed) {
+  const fs::path copy = fs::temp_directory_path() / ("spacevla_train_test_excluded_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(tiny_dataset(), copy, fs::copy_options::recursive);
+  nlohmann::json manifest;
+  std::ifstream(copy / "dataset.json") >> manifest;
+  ASSERT_EQ(manifest["episodes"].size(), 4u);
+  const auto full = spacevla::tinyvla::load_dataset(copy.string(), 32, 1);
+  ASSERT_EQ(full.episodes.size(), 4u);
+  const std::size_t val_frames = full.frames(false);
+  int excluded = -1;  // the first val episode, excluded and its folder removed: it must not be read
+  for (std::size_t i = 0; i < manifest["episodes"].size() && excluded < 0; ++i)
+    if (manifest["episodes"][i]["split"] == "val") excluded = static_cast<int>(i);
+  ASSERT_GE(excluded, 0);
+  manifest["episodes"][excluded]["split"] = "excluded";
+  fs::remove_all(copy / manifest["episodes"][excluded]["directory"].get<std::string>());
+  std::ofstream(copy / "dataset.json") << manifest.dump();
+  const auto kept = spacevla::tinyvla::load_dataset(copy.string(), 32, 1);
+  EXPECT_EQ(kept.episodes.size(), 3u);
+  EXPECT_EQ(kept.frames(true), full.frames(true));
+  EXPECT_LT(kept.frames(false), val_frames);
+  EXPECT_GT(kept.frames(false), 0u);
+  manifest["episodes"][0]["split"] = "test";
+  std::ofstream(copy / "dataset.json") << manifest.dump();
+  try {
+    (void)spacevla::tinyvla::load_dataset(copy.string(), 32, 1);
+    ADD_FAILURE() << "an unknown split was accepted";
+  } catch (const spacevla::tinyvla::DatasetError& e) {
+    EXPECT_NE(std::string(e.what()).find("episodes[0].split: \"test\""), std::string::npos) << e.what();
+  }
+  fs::remove_all(copy);
 }
 
 TEST(Train, ABrokenDatasetIsNamedAndNothingIsWritten) {

@@ -240,9 +240,16 @@ LoadedDataset load_dataset(const std::string& root_str, int image_size, int thre
     const json& e = manifest["episodes"][i];
     if (!e.contains("directory") || !e.contains("split"))
       throw DatasetError(manifest_path.string() + ": episodes[" + std::to_string(i) + "]: expected directory and split");
-    refs.push_back({e["directory"].get<std::string>(), e["split"].get<std::string>() == "train"});
+    const std::string split = e["split"].is_string() ? e["split"].get<std::string>() : std::string();
+    // collect keeps an episode whose every attempt failed in the manifest as "excluded": a failed
+    // demonstration, in neither split (neither trained on nor scored as validation).
+    if (split == "excluded") continue;
+    if (split != "train" && split != "val")
+      throw DatasetError(manifest_path.string() + ": episodes[" + std::to_string(i) + "].split: \"" + split +
+                         "\" (expected train, val or excluded)");
+    refs.push_back({e["directory"].get<std::string>(), split == "train"});
   }
-  if (refs.empty()) throw DatasetError(manifest_path.string() + ": no episodes");
+  if (refs.empty()) throw DatasetError(manifest_path.string() + ": no episodes in the train or val split");
   data.episodes.resize(refs.size());
   std::atomic<std::size_t> next{0};
   std::atomic<int> done{0};

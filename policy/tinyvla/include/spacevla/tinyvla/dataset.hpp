@@ -3,7 +3,8 @@
 // are 0.8 GB), its proprioception, and per episode the sequence of action labels from which the
 // training chunks (actions t .. t+chunk-1) are cut.
 //
-// Read: dataset.json (name, episodes: directory, split), dataset_statistics.json (the action statistics
+// Read: dataset.json (name, episodes: directory, split; collect's "excluded" episodes, demonstrations
+// whose every attempt failed, are skipped), dataset_statistics.json (the action statistics
 // under the dataset's name = unnorm_key), and per episode openvla_train.jsonl (image, instruction, action
 // per step), trajectory.jsonl (T_world_tcp, gripper_opening, stage of the same steps) and, when present,
 // annotations.json (each frame's camera and mark centres: the keypoint loss's targets) and, asked
