@@ -182,8 +182,7 @@ TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
 // label at step t is label(t), with `tune` applied to the options, and decodes that state's chunk[0]
 // by expectation (normalised units; the gripper raw).
 namespace {
-torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& label,
-                                   const std::function<void(TrainOptions&)>& tune) {
+LoadedDataset one_state_dataset(const std::function<policy::Action(int)>& label) {
   LoadedDataset data;
   data.unnorm_key = "test_key";
   data.statistics_json = statistics_json("test_key");
@@ -204,7 +203,12 @@ torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& lab
     }
     data.episodes.push_back(std::move(ep));
   }
-  Trainer trainer(small_checkpoint().config, std::move(data), 5);
+  return data;
+}
+
+torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& label,
+                                   const std::function<void(TrainOptions&)>& tune) {
+  Trainer trainer(small_checkpoint().config, one_state_dataset(label), 5);
   TrainOptions o;
   o.epochs = 15;
   o.batch = 32;
@@ -229,6 +233,24 @@ torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& lab
   return decode_expectation(logits)[0][0];
 }
 }  // namespace
+
+// --budget-min follows the clock: the call ends after the step that spends the budget, and the epoch
+// it ends in is validated as the call's last (where train's closed-loop check runs). A budget of 60 us
+// is spent by the first step (one forward and backward take milliseconds); the speed estimate it
+// replaced still ran 31 steps, 4 epochs here.
+TEST(TinyVlaTrainer, ABudgetEndsTheCallAfterTheStepThatSpendsIt) {
+  Trainer trainer(small_checkpoint().config, one_state_dataset([](int) { return policy::Action{}; }), 5);
+  TrainOptions o;
+  o.epochs = 15;
+  o.batch = 32;
+  o.keypoint_weight = 0;
+  o.budget_minutes = 1e-6;
+  std::vector<EpochRecord> records;
+  trainer.train(o, [&](EpochRecord& r) { records.push_back(r); });
+  ASSERT_EQ(records.size(), 1u);
+  EXPECT_TRUE(records[0].last_of_call);
+  EXPECT_GT(records[0].train_loss, 0.0);  // it trained: one step
+}
 
 // --gripper-change-weight: where the same state (gripper open) is labelled "open" 3 times in 4 and
 // "close" once, the plain loss's best gripper is 0.75 open; with the close-from-open labels weighted

@@ -218,13 +218,14 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
     bool out_of_time = false;
     double lr = options.learning_rate;
     for (std::size_t i = 0; i < order.size(); i += static_cast<std::size_t>(options.batch)) {
-      // After 30 steps the speed is known: plan the cosine decay to end with the budget.
-      if (options.budget_minutes > 0 && step == 30) {
-        const double per_step = seconds_since(call_start) / 30.0;
-        planned = std::min(planned, static_cast<long>(options.budget_minutes * 60.0 / per_step));
-        planned = std::max(planned, step + 1);
-      }
-      const double progress = std::min(1.0, double(step) / double(std::max(planned, 1L)));
+      // The decay's progress: the steps done over the epochs' steps, or with a budget the time spent
+      // over it if that is further, so the call ends on time however the machine's speed changes. (It
+      // once planned the steps from the first 30 steps' speed: "30 min" calls then ran 23 to 37 min on
+      // a VM whose speed drifted between 175 and 330 samples/s.)
+      double progress = double(step) / double(std::max(planned, 1L));
+      if (options.budget_minutes > 0)
+        progress = std::max(progress, seconds_since(call_start) / (options.budget_minutes * 60.0));
+      progress = std::min(1.0, progress);
       lr = options.final_learning_rate +
            0.5 * (options.learning_rate - options.final_learning_rate) * (1 + std::cos(kPi * progress));
       for (auto& group : optimizer_->param_groups())
@@ -279,15 +280,18 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         pr.epoch = epoch + 1;
         pr.epochs = options.epochs;
         pr.step = step;
-        pr.steps = planned;
         pr.loss = loss_sum / double(loss_n);
         pr.samples_per_s = double(samples) / std::max(1e-9, seconds_since(epoch_start));
-        const double per_step = seconds_since(call_start) / double(step);
-        pr.eta_s = per_step * double(std::max(0L, planned - step));
+        const double done = std::max(double(step) / double(std::max(planned, 1L)),
+                                     options.budget_minutes > 0
+                                         ? seconds_since(call_start) / (options.budget_minutes * 60.0)
+                                         : 0.0);
+        pr.steps = std::max(step, static_cast<long>(double(step) / std::max(done, 1e-9)));  // at this pace
+        pr.eta_s = seconds_since(call_start) / std::max(done, 1e-9) * (1.0 - std::min(1.0, done));
         on_progress(pr);
       }
-      if (step >= planned) {
-        out_of_time = true;
+      if (options.budget_minutes > 0 && seconds_since(call_start) >= options.budget_minutes * 60.0) {
+        out_of_time = true;  // checked after a step, so the epoch it ends in is validated as the last
         break;
       }
     }

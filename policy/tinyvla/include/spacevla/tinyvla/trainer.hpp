@@ -1,5 +1,6 @@
 // Trains tinyvla on a LoadedDataset (dataset.hpp): AdamW with a cosine learning-rate decay over the
-// planned steps (the epoch count or the wall-clock budget, whichever ends first), soft cross-entropy
+// epoch count or the wall-clock budget, whichever ends first (with a budget the decay follows the
+// clock, so a call ends on time however the machine's speed drifts), soft cross-entropy
 // against Gaussian-smoothed bin targets for every (chunk step, dimension), plus keypoint_weight x a
 // heatmap cross-entropy that puts keypoints 0 / 1 / 2 on the grasp mark, the place mark and the TCP
 // (features.hpp KeypointTargets; mark_heatmap_loss) and, for a fovea network, the same loss putting the
