@@ -168,7 +168,7 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--out", train.out_dir, "output folder")->capture_default_str();
   train_cmd->add_option("--epochs", train.train.epochs, "passes over the training split at most")->capture_default_str();
   train_cmd->add_option("--budget-min", train.train.budget_minutes,
-                        "wall-clock budget in minutes (0: none); the learning-rate decay is planned to end with it")
+                        "wall-clock budget in minutes (0: none); the learning-rate decay follows the clock to end with it")
       ->capture_default_str();
   train_cmd->add_option("--seed", train.train.seed, "initialisation, shuffling and augmentation seed")->capture_default_str();
   train_cmd->add_option("--threads", train.threads, "intra-op threads")->capture_default_str();
