@@ -204,8 +204,18 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         net_->parameters(), torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
   const auto call_start = std::chrono::steady_clock::now();
   const long steps_per_epoch = static_cast<long>((train_index_.size() + options.batch - 1) / options.batch);
-  long planned = steps_per_epoch * options.epochs;
+  const long planned = steps_per_epoch * options.epochs;
+  const double budget_s = options.budget_minutes * 60.0;
   long step = 0;
+  // How far the call is, in [0, 1]: the steps done over the epochs' steps, or with a budget the time
+  // spent over it if that is further, so the call ends on time however the machine's speed changes.
+  // (It once planned the steps from the first 30 steps' speed: "30 min" calls then ran 23 to 37 min on
+  // a VM whose speed drifted between 175 and 330 samples/s.)
+  auto progress_now = [&] {
+    double p = double(step) / double(std::max(planned, 1L));
+    if (budget_s > 0) p = std::max(p, seconds_since(call_start) / budget_s);
+    return std::min(1.0, p);
+  };
   std::uniform_real_distribution<float> unit(-1.0f, 1.0f);
   for (int epoch = 0; epoch < options.epochs; ++epoch) {
     net_->train();
@@ -218,16 +228,8 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
     bool out_of_time = false;
     double lr = options.learning_rate;
     for (std::size_t i = 0; i < order.size(); i += static_cast<std::size_t>(options.batch)) {
-      // The decay's progress: the steps done over the epochs' steps, or with a budget the time spent
-      // over it if that is further, so the call ends on time however the machine's speed changes. (It
-      // once planned the steps from the first 30 steps' speed: "30 min" calls then ran 23 to 37 min on
-      // a VM whose speed drifted between 175 and 330 samples/s.)
-      double progress = double(step) / double(std::max(planned, 1L));
-      if (options.budget_minutes > 0)
-        progress = std::max(progress, seconds_since(call_start) / (options.budget_minutes * 60.0));
-      progress = std::min(1.0, progress);
       lr = options.final_learning_rate +
-           0.5 * (options.learning_rate - options.final_learning_rate) * (1 + std::cos(kPi * progress));
+           0.5 * (options.learning_rate - options.final_learning_rate) * (1 + std::cos(kPi * progress_now()));
       for (auto& group : optimizer_->param_groups())
         static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
       std::vector<Index> batch(order.begin() + static_cast<long>(i),
@@ -282,15 +284,12 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
         pr.step = step;
         pr.loss = loss_sum / double(loss_n);
         pr.samples_per_s = double(samples) / std::max(1e-9, seconds_since(epoch_start));
-        const double done = std::max(double(step) / double(std::max(planned, 1L)),
-                                     options.budget_minutes > 0
-                                         ? seconds_since(call_start) / (options.budget_minutes * 60.0)
-                                         : 0.0);
-        pr.steps = std::max(step, static_cast<long>(double(step) / std::max(done, 1e-9)));  // at this pace
-        pr.eta_s = seconds_since(call_start) / std::max(done, 1e-9) * (1.0 - std::min(1.0, done));
+        const double done = std::max(progress_now(), 1e-9);
+        pr.steps = std::max(step, static_cast<long>(double(step) / done));  // at this pace
+        pr.eta_s = seconds_since(call_start) / done * (1.0 - done);
         on_progress(pr);
       }
-      if (options.budget_minutes > 0 && seconds_since(call_start) >= options.budget_minutes * 60.0) {
+      if (budget_s > 0 && seconds_since(call_start) >= budget_s) {
         out_of_time = true;  // checked after a step, so the epoch it ends in is validated as the last
         break;
       }
