@@ -30,7 +30,8 @@ set_tests_properties(spacevla_cli_demo_small spacevla_anchors_cli_dead_server PR
 # train: tinyvla on a tiny real dataset (collect, 4 episodes at 64x64), DAgger, closed loop, bad data.
 add_executable(train_tests train_test.cpp)
 target_link_libraries(train_tests PRIVATE spacevla_experiments GTest::gtest_main nlohmann_json::nlohmann_json)
-target_compile_definitions(train_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
+target_compile_definitions(train_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}"
+                           SPACEVLA_UNION_SCRIPT="${PROJECT_SOURCE_DIR}/bench/union_datasets.py")
 gtest_discover_tests(train_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS integration)
 
 # The shipped tinyvla weights (assets/policies): load, offline error, closed-loop guard.

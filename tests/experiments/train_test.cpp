@@ -353,6 +353,46 @@ TEST(Train, ExcludedEpisodesAreNeitherTrainNorValAndAnUnknownSplitIsNamed) {
   fs::remove_all(copy);
 }
 
+// bench/union_datasets.py: the union of one dataset is that dataset to train (the same frames in
+// each split through its links) with collect's statistics recomputed to the last bits; a dataset
+// given twice is refused and nothing is written.
+TEST(Train, UnionOfDatasetsHasCollectsStatisticsAndIsRefusedTwice) {
+  const std::string pid = std::to_string(::getpid());
+  const fs::path out = fs::temp_directory_path() / ("spacevla_train_test_union_" + pid);
+  const fs::path twice = fs::temp_directory_path() / ("spacevla_train_test_union_twice_" + pid);
+  fs::remove_all(out);
+  fs::remove_all(twice);
+  const std::string script = std::string("python3 ") + SPACEVLA_UNION_SCRIPT;
+  ASSERT_EQ(std::system((script + " --out " + out.string() + " " + tiny_dataset().string() + " 2>/dev/null").c_str()), 0);
+  nlohmann::json collected, unioned;
+  std::ifstream(tiny_dataset() / "dataset_statistics.json") >> collected;
+  std::ifstream(out / "dataset_statistics.json") >> unioned;
+  ASSERT_EQ(collected.size(), 1u);
+  const std::string key = collected.begin().key();
+  ASSERT_TRUE(unioned.contains(key)) << unioned.dump();
+  EXPECT_EQ(unioned[key]["num_transitions"], collected[key]["num_transitions"]);
+  EXPECT_EQ(unioned[key]["num_trajectories"], collected[key]["num_trajectories"]);
+  EXPECT_EQ(unioned[key]["action"]["mask"], collected[key]["action"]["mask"]);
+  for (const char* part : {"action", "proprio"})
+    for (const char* stat : {"mean", "std", "min", "max", "q01", "q99"}) {
+      const auto& a = collected[key][part][stat];
+      const auto& b = unioned[key][part][stat];
+      ASSERT_EQ(a.size(), 7u);
+      ASSERT_EQ(b.size(), 7u);
+      for (std::size_t k = 0; k < 7; ++k)
+        EXPECT_NEAR(b[k].get<double>(), a[k].get<double>(), 1e-9) << part << " " << stat << " " << k;
+    }
+  const auto original = spacevla::tinyvla::load_dataset(tiny_dataset().string(), 32, 1);
+  const auto through_links = spacevla::tinyvla::load_dataset(out.string(), 32, 1);
+  EXPECT_EQ(through_links.episodes.size(), original.episodes.size());
+  EXPECT_EQ(through_links.frames(true), original.frames(true));
+  EXPECT_EQ(through_links.frames(false), original.frames(false));
+  EXPECT_NE(std::system((script + " --out " + twice.string() + " " + tiny_dataset().string() + " " +
+                         tiny_dataset().string() + " 2>/dev/null").c_str()), 0);
+  EXPECT_FALSE(fs::exists(twice));
+  fs::remove_all(out);
+}
+
 TEST(Train, ABrokenDatasetIsNamedAndNothingIsWritten) {
   const fs::path broken = fs::temp_directory_path() / ("spacevla_train_test_broken_data_" + std::to_string(::getpid()));
   fs::remove_all(broken);
