@@ -8,8 +8,9 @@ stays a val episode), a dataset.json manifest listing them all, and dataset_stat
 over the union's training split the way collect computes it (mean, population std, min, max and the
 linearly interpolated q01 / q99 of every recorded action and of the state it was taken from). It is what
 `spacevla train --data` reads; nothing else of collect's layout (previews, per-affordance figures) is
-rewritten. The inputs must share one statistics key (all with anchors or all without) and must not share
-an episode folder name.
+rewritten. The inputs must share one statistics key (all with anchors or all without), agree on the
+collect settings in `must_agree` below (the first input's config is kept, less its seed and episode count:
+each episode keeps its seed) and must not share an episode folder name.
 
 Used by the data-size study in assets/policies/README.md (the 901-episode point). Python stdlib only.
 """
@@ -76,16 +77,26 @@ def main():
     if os.path.exists(args.out):
         sys.exit(f"union_datasets: {args.out} exists; give a new folder")
 
-    name, key, episodes, seen = None, None, [], set()
+    # collect's settings that the training's closed loop and DAgger read from the manifest (anchors,
+    # the labeller's step and place tolerance, the step limit) or that one network cannot mix (the
+    # camera, the frame size, the mask mode): the inputs must agree on them.
+    must_agree = ("anchors", "camera", "width", "height", "mask_mode", "max_steps", "expert_step_m",
+                  "place_tolerance_m", "dataset_name")
+    name, key, config, episodes, seen = None, None, None, [], set()
     action_rows, proprio_rows, trajectories = [], [], 0
     for root in args.inputs:
         manifest = read_json(os.path.join(root, "dataset.json"))
         stats = read_json(os.path.join(root, "dataset_statistics.json"))
         if name is None:
-            name, key = manifest["name"], next(iter(stats))
+            name, key, config = manifest["name"], next(iter(stats)), manifest.get("config", {})
             template_mask = stats[key]["action"]["mask"]
         elif manifest["name"] != name:
             sys.exit(f"union_datasets: {root} is '{manifest['name']}', the first input '{name}'")
+        else:
+            for k in must_agree:
+                if manifest.get("config", {}).get(k) != config.get(k):
+                    sys.exit(f"union_datasets: {root}: config.{k} is {manifest.get('config', {}).get(k)!r}, "
+                             f"the first input's {config.get(k)!r}")
         for e in manifest["episodes"]:
             if e["directory"] in seen:
                 sys.exit(f"union_datasets: {root}: episode folder {e['directory']} is in two inputs")
@@ -114,8 +125,10 @@ def main():
                         "num_transitions": len(action_rows), "num_trajectories": trajectories}}
     with open(os.path.join(args.out, "dataset_statistics.json"), "w") as f:
         json.dump(statistics, f, indent=2)
-    manifest = {"name": name, "union_of": [os.path.abspath(r) for r in args.inputs], "episodes": episodes,
-                "train_episodes": trajectories, "val_episodes": sum(e["split"] != "train" for e in episodes)}
+    manifest = {"name": name, "union_of": [os.path.abspath(r) for r in args.inputs],
+                "config": {k: v for k, v in config.items() if k not in ("seed", "episodes")}, "episodes": episodes,
+                "train_episodes": trajectories, "val_episodes": sum(e["split"] == "val" for e in episodes),
+                "excluded_episodes": sum(e["split"] == "excluded" for e in episodes)}
     with open(os.path.join(args.out, "dataset.json"), "w") as f:
         json.dump(manifest, f, indent=2)
     print(f"{args.out}: {len(episodes)} episodes ({trajectories} train), {len(action_rows)} train transitions",

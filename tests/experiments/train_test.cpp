@@ -382,6 +382,12 @@ TEST(Train, UnionOfDatasetsHasCollectsStatisticsAndIsRefusedTwice) {
       for (std::size_t k = 0; k < 7; ++k)
         EXPECT_NEAR(b[k].get<double>(), a[k].get<double>(), 1e-9) << part << " " << stat << " " << k;
     }
+  // The closed loop's settings come along (train --eval-episodes and DAgger read them from the manifest).
+  nlohmann::json collected_manifest, unioned_manifest;
+  std::ifstream(tiny_dataset() / "dataset.json") >> collected_manifest;
+  std::ifstream(out / "dataset.json") >> unioned_manifest;
+  for (const char* k : {"anchors", "camera", "expert_step_m", "max_steps"})
+    EXPECT_EQ(unioned_manifest["config"][k], collected_manifest["config"][k]) << k;
   const auto original = spacevla::tinyvla::load_dataset(tiny_dataset().string(), 32, 1);
   const auto through_links = spacevla::tinyvla::load_dataset(out.string(), 32, 1);
   EXPECT_EQ(through_links.episodes.size(), original.episodes.size());
