@@ -36,6 +36,15 @@ policy::PolicyInput input_with(uint8_t shade, int step, const std::string& episo
   return in;
 }
 
+// A dataset with no episodes yet, under the fixtures' statistics (key "test_key").
+LoadedDataset synthetic_dataset() {
+  LoadedDataset data;
+  data.unnorm_key = "test_key";
+  data.statistics_json = statistics_json("test_key");
+  data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+  return data;
+}
+
 fs::path temp_dir(const std::string& name) {
   fs::path p = fs::temp_directory_path() / ("tinyvla_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
@@ -137,10 +146,7 @@ TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
   // Frames with a green 3 x 3 mark at a random place; the keypoint loss alone (constant action labels)
   // must teach keypoint 0 to find it on held-out frames, with the ±2 px shift augmentation on (its
   // targets move with the image) — to within 1.5 px, from the ~8 px of an untrained network.
-  LoadedDataset data;
-  data.unnorm_key = "test_key";
-  data.statistics_json = statistics_json("test_key");
-  data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+  LoadedDataset data = synthetic_dataset();
   std::mt19937 rng(3);
   std::uniform_int_distribution<int> where(3, 28);
   for (int e = 0; e < 12; ++e) {
@@ -183,10 +189,7 @@ TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
 // by expectation (normalised units; the gripper raw).
 namespace {
 LoadedDataset one_state_dataset(const std::function<policy::Action(int)>& label) {
-  LoadedDataset data;
-  data.unnorm_key = "test_key";
-  data.statistics_json = statistics_json("test_key");
-  data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "test");
+  LoadedDataset data = synthetic_dataset();
   for (int e = 0; e < 8; ++e) {
     EpisodeFrames ep;
     ep.name = "synthetic-" + std::to_string(e);

@@ -157,12 +157,13 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
       const std::size_t tk = std::min<std::size_t>(static_cast<std::size_t>(t + k), labels.size() - 1);
       const auto& a = labels[tk];
       for (int d = 0; d < kActionDims; ++d) t_acc[b][k][d] = static_cast<float>(a[static_cast<std::size_t>(d)]);
-      // The gripper is not normalised: the raw label against the raw opening of this frame.
-      const bool label_open = ep.labels[tk][policy::kGripper] >= 0.5;
+      // The masks read the raw label: the gripper against the raw opening of this frame, the tilt in rad.
+      const auto& raw = ep.labels[tk];
+      const bool label_open = raw[policy::kGripper] >= 0.5;
       const bool state_open = ep.proprio[static_cast<std::size_t>(t)][kProprioGripper] >= 0.5f;
       g_acc[b][k] = label_open != state_open ? 1.0f : 0.0f;
-      const auto& raw = ep.labels[tk];
-      tilt_acc[b][k] = std::max(std::abs(raw[policy::kDroll]), std::abs(raw[policy::kDpitch])) >= kTiltLabelMinRad ? 1.0f : 0.0f;
+      const double tilt_rad = std::max(std::abs(raw[policy::kDroll]), std::abs(raw[policy::kDpitch]));
+      tilt_acc[b][k] = tilt_rad >= kTiltLabelMinRad ? 1.0f : 0.0f;
     }
   }
 }
