@@ -184,11 +184,11 @@ TEST(TinyVlaTrainer, KeypointLossPutsKeypointZeroOnTheMark) {
   EXPECT_EQ(after.place_mark_error_px, -1);  // no frame shows a place mark
 }
 
-// Trains the small network on 8 episodes of one state (the same frame, the gripper open) whose
-// label at step t is label(t), with `tune` applied to the options, and decodes that state's chunk[0]
-// by expectation (normalised units; the gripper raw).
+// Trains the small network on 8 episodes of one state (the same frame, the gripper at `opening`:
+// open by default) whose label at step t is label(t), with `tune` applied to the options, and
+// decodes that state's chunk[0] by expectation (normalised units; the gripper raw).
 namespace {
-LoadedDataset one_state_dataset(const std::function<policy::Action(int)>& label) {
+LoadedDataset one_state_dataset(const std::function<policy::Action(int)>& label, float opening = 1.0f) {
   LoadedDataset data = synthetic_dataset();
   for (int e = 0; e < 8; ++e) {
     EpisodeFrames ep;
@@ -198,7 +198,7 @@ LoadedDataset one_state_dataset(const std::function<policy::Action(int)>& label)
     for (int t = 0; t < 40; ++t) {
       ep.images.push_back(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)));
       Proprio p{};
-      p[kProprioGripper] = 1.0f;  // open in every frame
+      p[kProprioGripper] = opening;  // the same in every frame
       ep.proprio.push_back(p);
       ep.labels.push_back(label(t));
       ep.stages.push_back(policy::TaskStage::kPreGrasp);
@@ -210,8 +210,8 @@ LoadedDataset one_state_dataset(const std::function<policy::Action(int)>& label)
 }
 
 torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& label,
-                                   const std::function<void(TrainOptions&)>& tune) {
-  Trainer trainer(small_checkpoint().config, one_state_dataset(label), 5);
+                                   const std::function<void(TrainOptions&)>& tune, float opening = 1.0f) {
+  Trainer trainer(small_checkpoint().config, one_state_dataset(label, opening), 5);
   TrainOptions o;
   o.epochs = 15;
   o.batch = 32;
@@ -227,7 +227,7 @@ torch::Tensor decoded_on_one_state(const std::function<policy::Action(int)>& lab
   auto image_u8 = torch::empty({1, 3, 32, 32}, torch::kUInt8);
   put_image(cv::Mat3b(32, 32, cv::Vec3b(120, 110, 100)), 0, image_u8);
   Proprio raw{};
-  raw[kProprioGripper] = 1.0f;
+  raw[kProprioGripper] = opening;
   Proprio n = trainer.checkpoint().proprio.apply(raw);
   auto words = trainer.checkpoint().vocab.encode("Pick up the object by the green region");
   const auto logits = trainer.net()->forward(
@@ -272,6 +272,30 @@ TEST(TinyVlaTrainer, GripperChangeWeightMovesTheCloseDecision) {
   EXPECT_GT(plain, 0.55f);     // snapped: open
   EXPECT_LT(weighted, 0.40f);  // snapped: close
   EXPECT_GT(plain - weighted, 0.25f);
+}
+
+// The release of a wide grip is a change too: closed on the thermos the gripper reads 0.70 of its
+// opening. Where that state is labelled "stay closed" 3 times in 4 and "open" once, the plain loss's
+// best gripper is 0.25 (closed); with the release weighted 8x it is 8 / (8 + 3) = 0.73, so the
+// snapped command flips to "open". Read at 0.5 (the rule before), the state was "open": the weight
+// went to the stay-closed labels instead, 1 / (1 + 24) = 0.04, and the release was never learnt.
+TEST(TinyVlaTrainer, GripperChangeWeightMovesTheReleaseOfAWideGrip) {
+  EXPECT_FALSE(label_changes_gripper(0.0, 0.70));  // holding the thermos: no change
+  EXPECT_TRUE(label_changes_gripper(1.0, 0.70));   // its release
+  EXPECT_TRUE(label_changes_gripper(1.0, 0.13));   // a mug handle's release
+  EXPECT_TRUE(label_changes_gripper(0.0, 1.0));    // the close
+  EXPECT_FALSE(label_changes_gripper(1.0, 1.0));   // open, staying open
+  auto decoded_gripper = [](double weight) {
+    const auto a = decoded_on_one_state([](int t) { return policy::Action{0, 0, 0, 0, 0, 0, t % 4 == 0 ? 1.0 : 0.0}; },
+                                        [&](TrainOptions& o) { o.gripper_change_weight = weight; }, 0.70f);
+    return a[policy::kGripper].item<float>();
+  };
+  const float plain = decoded_gripper(1.0), weighted = decoded_gripper(8.0);
+  std::printf("decoded gripper, held at 0.70: plain %.3f, change-weighted %.3f\n", plain, weighted);
+  // Measured 0.210 and 0.657 after 15 epochs; the asserts are their sides of the 0.5 snap.
+  EXPECT_LT(plain, 0.40f);     // snapped: stay closed
+  EXPECT_GT(weighted, 0.55f);  // snapped: release
+  EXPECT_GT(weighted - plain, 0.25f);
 }
 
 // --tilt-weight: where the same state is labelled "tilt" (roll and yaw at 0.06 rad, the expert's

@@ -159,9 +159,8 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
       for (int d = 0; d < kActionDims; ++d) t_acc[b][k][d] = static_cast<float>(a[static_cast<std::size_t>(d)]);
       // The masks read the raw label: the gripper against the raw opening of this frame, the tilt in rad.
       const auto& raw = ep.labels[tk];
-      const bool label_open = raw[policy::kGripper] >= 0.5;
-      const bool state_open = ep.proprio[static_cast<std::size_t>(t)][kProprioGripper] >= 0.5f;
-      g_acc[b][k] = label_open != state_open ? 1.0f : 0.0f;
+      const double opening = ep.proprio[static_cast<std::size_t>(t)][kProprioGripper];
+      g_acc[b][k] = label_changes_gripper(raw[policy::kGripper], opening) ? 1.0f : 0.0f;
       const double tilt_rad = std::max(std::abs(raw[policy::kDroll]), std::abs(raw[policy::kDpitch]));
       tilt_acc[b][k] = tilt_rad >= kTiltLabelMinRad ? 1.0f : 0.0f;
     }

@@ -49,7 +49,7 @@ struct TrainOptions {
   double contrast = 0.1;      // multiplicative, uniform 1 +-
   double sigma_bins = 1.5;    // target smoothing
   // Weight of the gripper's loss where its label differs from the gripper's state (open but told to
-  // close, or closed and told to open; any chunk step). Why: the decision to start closing is one
+  // close, or closed and told to open; any chunk step; label_changes_gripper). Why: the decision to start closing is one
   // frame per demonstration among ~120, and a policy at the grasp pose that never closes is what the
   // traces show (docs/DESIGN.md §3). 1: every frame alike.
   double gripper_change_weight = 1.0;
@@ -68,6 +68,21 @@ struct TrainOptions {
 // 1,549 are side grasps' (18 % of their frames) and 400 top-down grasps' corrections (1.9 %); at
 // 0.03 the top-down ones would be 25 % of their frames.
 inline constexpr double kTiltLabelMinRad = 0.055;
+
+// The gripper's state, as gripper_change_weight reads it, is open only near full opening: closed on
+// the thermos it still reads 0.70 of its opening (its body 0.82), where the other parts read
+// 0.04-0.20. With the state read at 0.5 (until 2026-12-24) every frame carrying the thermos counted
+// as a change (label "closed", state "open": 80-90 frames an episode, 4-7 for the others) and its
+// release as none, so the weight taught the thermos never to be let go. Measured on 250 DART
+// episodes: after three open commands the opening is at least 0.99999 in 99 % of frames; closed
+// on a part, at most 0.817.
+inline constexpr double kGripperOpenStateMin = 0.9;
+
+// Whether a label's gripper command (>= 0.5: open) differs from the state of a gripper at `opening`
+// (proprioception, 0 closed .. 1 open): the start of a close or of a release.
+inline bool label_changes_gripper(double label_gripper, double opening) {
+  return (label_gripper >= 0.5) != (opening >= kGripperOpenStateMin);
+}
 
 struct EpochRecord {
   int epoch = 0;        // 1-based, counted over all train() calls
