@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One command for the anchors policy from nothing: set up, build, collect the demonstrations, train
-# tinyvla from scratch in what is left of a wall-clock budget (2 h by default: collect + train), then
-# measure it in closed loop on fresh seeds. The recipe and its figures: assets/policies/README.md.
+# tinyvla from scratch for 50 min and 20 more (less if collect + train would not fit in --hours, 2 by
+# default), then measure it in closed loop on fresh seeds. With the defaults it is the command that made the
+# shipped assets/policies/tinyvla_anchors (that README: figures and times).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
@@ -10,33 +11,40 @@ usage() {
 Usage: scripts/train_policy.sh [OPTIONS]
 
 Collects two sets of DART demonstrations with a false close (static camera, seeds 8000.. and
-8480.., place tolerance 1 cm), joins them (bench/union_datasets.py), trains tinyvla from scratch
-(64-px fovea, gripper-change weight 4, seed 1) for the rest of the budget, and rolls the last
-checkpoint out on fresh seeds (2000..). Everything goes under --out; an interrupted run resumes
-(collect resumes byte for byte; a finished collect is not redone; training starts again).
+8000+N.., place tolerance 1 cm), joins them (bench/union_datasets.py), trains tinyvla from scratch
+(64-px fovea, gripper-change weight 4, seed 1) for 50 min, then 20 min more from its last
+checkpoint (seed 2), and rolls the final checkpoint out on fresh seeds (2000..). With the defaults
+this is how the shipped anchors policy was made: about 1.9 h for collect + train on the 2-core
+machine it was measured on. Everything goes under --out;
+an interrupted run resumes (collect resumes byte for byte, a finished one is not redone; training
+starts again).
 
 Options:
   --out DIR             output folder (default: runs/policy)
-  --hours H             wall-clock budget for collect + train, hours (default: 2)
+  --hours H             wall-clock limit for collect + train, hours (default: 2): training is
+                        shortened to fit (at least 10 min) when collect was slow
   --episodes N          demonstrations per collect, two collects (default: 480)
-  --train-min M         train for M minutes instead of what the budget leaves
+  --train-min M         the from-scratch training's wall-clock budget, minutes (default: 50)
+  --more-min M          then a second call from its last checkpoint, minutes (default: 20; 0: none)
   --eval-episodes N     closed-loop episodes of the result (default: 40; 0: none)
   --no-setup            skip scripts/setup.sh and scripts/build.sh (already built)
   -h, --help            this text
 
 Environment: BUILD_DIR (default: <repo>/build).
-Writes: DIR/data/{a,b,all}/ (datasets), DIR/train/ (best/, last/, training.json, loss_curve.png),
+Writes: DIR/data/{a,b,all}/ (datasets), DIR/train/ and DIR/train_more/ (best/, last/, training.json,
+loss_curve.png; the policy: DIR/train_more/last),
 DIR/eval.json (per-episode closed-loop results), DIR/summary.json (times and figures).
 EOF
 }
 
-out="runs/policy"; hours=2; episodes=480; train_min=""; eval_episodes=40; setup=1
+out="runs/policy"; hours=2; episodes=480; train_min=50; more_min=20; eval_episodes=40; setup=1
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --out) out="$2"; shift 2 ;;
     --hours) hours="$2"; shift 2 ;;
     --episodes) episodes="$2"; shift 2 ;;
     --train-min) train_min="$2"; shift 2 ;;
+    --more-min) more_min="$2"; shift 2 ;;
     --eval-episodes) eval_episodes="$2"; shift 2 ;;
     --no-setup) setup=0; shift ;;
     -h|--help) usage; exit 0 ;;
@@ -44,11 +52,14 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 number='^[0-9]+([.][0-9]+)?$'
-for pair in "hours:$hours" "episodes:$episodes" "eval-episodes:$eval_episodes" "train-min:${train_min:-0}"; do
+for pair in "hours:$hours" "episodes:$episodes" "eval-episodes:$eval_episodes" "train-min:$train_min" "more-min:$more_min"; do
   if ! [[ "${pair#*:}" =~ $number ]]; then
     echo "train_policy.sh: --${pair%%:*} must be a non-negative number, got '${pair#*:}'" >&2; exit 2
   fi
 done
+if awk -v m="$train_min" 'BEGIN { exit !(m <= 0) }'; then
+  echo "train_policy.sh: --train-min must be more than 0 minutes, got '$train_min'" >&2; exit 2
+fi
 if ! [[ "$episodes" =~ ^[0-9]+$ ]] || (( episodes < 2 )); then
   echo "train_policy.sh: --episodes must be an integer of at least 2, got '$episodes'" >&2; exit 2
 fi
@@ -72,43 +83,57 @@ collect() {
     --train-fraction 0.9 --dart-sigma-m 0.003 --dart-sigma-rad 0.02 --place-tolerance 0.01 \
     --dart-false-close 0.5
 }
+# The second set's seeds follow the first's (8480.. with the default 480), so no episode is drawn twice.
+seed_b=$((8000 + episodes))
 step "collect $episodes demonstrations, seeds 8000.. -> $out/data/a"
 collect "$out/data/a" 8000
-step "collect $episodes demonstrations, seeds 8480.. -> $out/data/b"
-collect "$out/data/b" 8480
+step "collect $episodes demonstrations, seeds $seed_b.. -> $out/data/b"
+collect "$out/data/b" "$seed_b"
 step "join them -> $out/data/all"
 rm -rf "$out/data/all"
 python3 "$root/bench/union_datasets.py" --out "$out/data/all" "$out/data/a" "$out/data/b"
 collect_min=$(minutes_since "$t0")
 
-if [[ -z "$train_min" ]]; then
-  # What the budget leaves, less 3 min for loading the frames and the last validation, which the
-  # trainer's clock does not count.
-  train_min=$(awk -v h="$hours" -v c="$collect_min" 'BEGIN { m = h * 60 - c - 3; printf "%.1f", m }')
-  if awk -v m="$train_min" 'BEGIN { exit !(m < 10) }'; then
-    echo "train_policy.sh: collect took $collect_min min of the ${hours} h budget; training gets 10 min" \
-         "instead of $train_min (the result will be weaker; --train-min or --hours to choose)" >&2
-    train_min=10
-  fi
+# What --hours leaves, less 3 min for loading the frames and the last validations (the trainer's
+# clock does not count them). The second call gives way first.
+left_min=$(awk -v h="$hours" -v c="$collect_min" 'BEGIN { printf "%.1f", h * 60 - c - 3 }')
+fit=$(awk -v t="$train_min" -v m="$more_min" -v l="$left_min" 'BEGIN {
+  if (t + m <= l) { printf "%s %s", t, m; exit }
+  if (t <= l) { r = l - t; printf "%s %.1f", t, (r < 2 ? 0 : r); exit }
+  printf "%.1f 0", (l < 10 ? 10 : l) }')
+if [[ "$fit" != "$train_min $more_min" ]]; then
+  echo "train_policy.sh: collect took $collect_min min; to end within ${hours} h training gets" \
+       "${fit% *} + ${fit#* } min instead of $train_min + $more_min (the result will be weaker than the shipped" \
+       "one; --hours to allow more)" >&2
+  train_min=${fit% *}; more_min=${fit#* }
 fi
 step "train tinyvla from scratch for $train_min min -> $out/train"
-rm -rf "$out/train"
+rm -rf "$out/train" "$out/train_more"
 "$spacevla" train --data "$out/data/all" --out "$out/train" --fovea 64 --gripper-change-weight 4 \
   --epochs 60 --budget-min "$train_min" --seed 1
+checkpoint="$out/train/last"
+if awk -v m="$more_min" 'BEGIN { exit !(m > 0) }'; then
+  # A second call from where the first ended, its learning rate decayed anew: measured, 20 more
+  # minutes took the 50-minute model from 19 to 22 / 40 (assets/policies/README.md).
+  step "train $more_min min more from $checkpoint -> $out/train_more"
+  "$spacevla" train --data "$out/data/all" --out "$out/train_more" --init "$checkpoint" --fovea 64 \
+    --gripper-change-weight 4 --epochs 60 --budget-min "$more_min" --seed 2
+  checkpoint="$out/train_more/last"
+fi
 total_min=$(minutes_since "$t0")
 
 if (( eval_episodes > 0 )); then
   step "closed loop: $eval_episodes fresh episodes (seeds 2000..) -> $out/eval.json"
-  "$spacevla" rollout --checkpoint "$out/train/last" --episodes "$eval_episodes" --seed 2000 \
+  "$spacevla" rollout --checkpoint "$checkpoint" --episodes "$eval_episodes" --seed 2000 \
     --workers 2 --json "$out/eval.json"
 fi
 
-python3 - "$out" "$collect_min" "$total_min" "$train_min" "$hours" <<'EOF'
+python3 - "$out" "$collect_min" "$total_min" "$train_min" "$more_min" "$hours" "$checkpoint" <<'EOF'
 import json, os, sys
-out, collect_min, total_min, train_min, hours = sys.argv[1:]
+out, collect_min, total_min, train_min, more_min, hours, checkpoint = sys.argv[1:]
 summary = {"collect_min": float(collect_min), "collect_and_train_min": float(total_min),
-           "train_budget_min": float(train_min), "budget_h": float(hours),
-           "checkpoint": os.path.join(out, "train", "last")}
+           "train_budget_min": float(train_min), "more_budget_min": float(more_min),
+           "budget_h": float(hours), "checkpoint": checkpoint}
 with open(os.path.join(out, "data", "all", "dataset.json")) as f:
     dataset = json.load(f)
 summary["train_episodes"] = dataset["train_episodes"]
@@ -117,6 +142,11 @@ with open(os.path.join(out, "train", "training.json")) as f:
     training = json.load(f)
 summary["train_frames"] = training["train_frames"]
 summary["epochs"] = len(training["epochs"])
+more_path = os.path.join(out, "train_more", "training.json")
+if float(more_min) > 0 and os.path.exists(more_path):
+    with open(more_path) as f:
+        training = json.load(f)  # the final checkpoint's record
+    summary["more_epochs"] = len(training["epochs"])
 if training["epochs"]:
     last = training["epochs"][-1]
     summary["val_event_error_cm"] = {"grasp": last["grasp_error_cm"], "place": last["place_error_cm"]}

@@ -40,10 +40,10 @@ target_link_libraries(shipped_policy_tests PRIVATE spacevla_experiments GTest::g
 target_compile_definitions(shipped_policy_tests PRIVATE SPACEVLA_ASSETS_DIR="${SPACEVLA_ASSETS_DIR}")
 gtest_discover_tests(shipped_policy_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS integration)
 
-# scripts/train_policy.sh (collect x2, union, train from scratch, rollout) on tiny counts, as a user runs it.
+# scripts/train_policy.sh (collect x2, union, train from scratch and once more, rollout) on tiny counts, as a user runs it.
 add_executable(train_policy_script_tests train_policy_script_test.cpp)
 target_link_libraries(train_policy_script_tests PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json)
 target_compile_definitions(train_policy_script_tests PRIVATE SPACEVLA_BUILD_DIR="${CMAKE_BINARY_DIR}"
                            SPACEVLA_TRAIN_POLICY_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/train_policy.sh")
 add_dependencies(train_policy_script_tests spacevla)
-gtest_discover_tests(train_policy_script_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS integration)
+gtest_discover_tests(train_policy_script_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS slow)

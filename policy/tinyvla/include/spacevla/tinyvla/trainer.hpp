@@ -49,9 +49,9 @@ struct TrainOptions {
   double contrast = 0.1;      // multiplicative, uniform 1 +-
   double sigma_bins = 1.5;    // target smoothing
   // Weight of the gripper's loss where its label differs from the gripper's state (open but told to
-  // close, or closed and told to open; any chunk step; label_changes_gripper). Why: the decision to start closing is one
-  // frame per demonstration among ~120, and a policy at the grasp pose that never closes is what the
-  // traces show (docs/DESIGN.md §3). 1: every frame alike.
+  // close, or closed and told to open; any chunk step; label_changes_gripper below). Why: the
+  // decision to start closing is one frame per demonstration among ~120, and a policy at the grasp
+  // pose that never closes is what the traces show (docs/DESIGN.md §3). 1: every frame alike.
   double gripper_change_weight = 1.0;
   // Weight of the roll and pitch losses where the label tilts the tool (|droll| or |dpitch| at least
   // kTiltLabelMinRad: a side grasp's tilt; top-down grasps turn about z). Why: a side grasp is
