@@ -20,7 +20,7 @@ an interrupted run resumes (collect resumes byte for byte, a finished one is not
 starts again).
 
 Options:
-  --out DIR             output folder (default: runs/policy)
+  --out DIR             output folder (default: out/policy)
   --hours H             wall-clock limit for collect + train, hours (default: 2): training is
                         shortened to fit (at least 10 min) when collect was slow
   --episodes N          demonstrations per collect, two collects (default: 480)
@@ -37,7 +37,7 @@ DIR/eval.json (per-episode closed-loop results), DIR/summary.json (times and fig
 EOF
 }
 
-out="runs/policy"; hours=2; episodes=480; train_min=50; more_min=20; eval_episodes=40; setup=1
+out="out/policy"; hours=2; episodes=480; train_min=50; more_min=20; eval_episodes=40; setup=1
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --out) out="$2"; shift 2 ;;
