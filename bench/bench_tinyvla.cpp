@@ -2,7 +2,8 @@
 // dataset (120 demonstrations, ~16.6 k frames) takes at each input size, and one step's inference
 // against the loop's 100 ms budget at 10 Hz. Baseline in the same run: the 96² network the first
 // outside probe used (docs/DESIGN.md §8); ratios are what to compare across machines. The last row is
-// the shipped configuration: 128² plus the 64² TCP-centred fovea of the 224² frame (model.hpp).
+// the shipped configurations: 128² plus the 64² TCP-centred fovea of the 224² frame, and the same with
+// the 64² grasp-mark window (model.hpp); the inference rows include finding the mark's green pixels.
 //
 //   bench_tinyvla [train_steps] [threads]    (default 20 steps of batch 64, 2 threads)
 #include <chrono>
@@ -27,11 +28,14 @@ double train_samples_per_s(const TinyVlaConfig& config, int steps, int batch) {
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(1e-3));
   auto images = torch::rand({batch, 3, config.image_size, config.image_size});
   auto fovea = config.fovea_size > 0 ? torch::rand({batch, 3, config.fovea_size, config.fovea_size}) : torch::Tensor();
+  const int M = config.mark_window_size;
+  auto mark = M > 0 ? torch::rand({batch, 3, M, M}) : torch::Tensor();
   auto proprio = torch::randn({batch, kProprioDims});
   auto words = torch::randint(2, config.vocab_size, {batch, 32}, torch::kInt64);
   auto targets = gaussian_bin_targets(torch::rand({batch, config.chunk, kActionDims}) * 2 - 1, 1.5);
   auto step = [&] {
-    auto loss = -(targets * torch::log_softmax(net->forward(images, torch::Tensor(), fovea, proprio, words), -1)).sum(-1).mean();
+    auto logits = net->forward(images, torch::Tensor(), fovea, mark, proprio, words, nullptr, nullptr);
+    auto loss = -(targets * torch::log_softmax(logits, -1)).sum(-1).mean();
     opt.zero_grad();
     loss.backward();
     opt.step();
@@ -85,9 +89,13 @@ int main(int argc, char** argv) {
   torch::manual_seed(0);
   nlohmann::json rows = nlohmann::json::array();
   double baseline = 0;
-  // 224: the native frame (the finer view docs/DESIGN.md §3 asked for); {128, 64}: with the fovea.
-  const std::vector<std::pair<int, int>> configs{{96, 0}, {128, 0}, {224, 0}, {128, 64}};
-  for (const auto& [size, fovea] : configs) {
+  // 224: the native frame (the finer view docs/DESIGN.md §3 asked for); {128, 64}: with the fovea;
+  // {128, 64, 64}: and the mark window.
+  struct Row {
+    int size, fovea, mark;
+  };
+  const std::vector<Row> configs{{96, 0, 0}, {128, 0, 0}, {224, 0, 0}, {128, 64, 0}, {128, 64, 64}};
+  for (const auto& [size, fovea, mark] : configs) {
     TinyVlaConfig c;
     c.image_size = size;
     c.vocab_size = 20;
@@ -97,11 +105,13 @@ int main(int argc, char** argv) {
       c.fovea_camera.intrinsics = {224, 224, 270.39, 270.39, 111.5, 111.5};
       c.fovea_camera.T_world_cam.translation() = Eigen::Vector3d(0, -0.6, 0.8);
     }
+    c.mark_window_size = mark;
     const double sps = train_samples_per_s(c, steps, 64);
     if (size == 96) baseline = sps;
     const double ms = inference_ms(c, 50);
     rows.push_back({{"image_size", size},
                     {"fovea_size", fovea},
+                    {"mark_window_size", mark},
                     {"train_samples_per_s", sps},
                     {"minutes_per_epoch_120_demos", kPaperFrames / sps / 60.0},
                     {"ratio_samples_per_s_vs_96", baseline > 0 ? sps / baseline : 1.0},

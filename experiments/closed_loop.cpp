@@ -128,7 +128,8 @@ struct GripperTrack {
     const Eigen::Vector3d p_grasp = r.obs.T_world_object * sim.episode().anchors.p_object_grasp;
     const double d = (r.obs.T_world_tcp.translation() - p_grasp).norm();
     if (closest_m < 0 || d < closest_m) closest_m = d;
-    if (first_close_m < 0 && r.has_action && r.executed[policy::kGripper] < 0.5) first_close_m = d;
+    if (first_close_m < 0 && r.has_action && !policy::gripper_commands_open(r.executed[policy::kGripper]))
+      first_close_m = d;
   }
   void fill(ClosedLoopEpisode* e) const {
     e->closest_to_grasp_m = closest_m;
@@ -271,6 +272,13 @@ std::vector<tinyvla::EpisodeFrames> collect_dagger(const PolicyFactory& make_pol
         ep.fovea_origin.push_back(origin);
         ep.fovea.emplace_back();
         tinyvla::cut_window(r.marked, origin, options.fovea.size + 2 * options.fovea.margin, &ep.fovea.back());
+      }
+      if (options.fovea.mark_size > 0) {
+        const cv::Point origin = tinyvla::mark_window_origin(r.obs.camera, r.marked, r.obs.T_world_tcp.translation(),
+                                                             options.fovea.mark_size, options.fovea.margin);
+        ep.mark_window_origin.push_back(origin);
+        ep.mark_window.emplace_back();
+        tinyvla::cut_window(r.marked, origin, options.fovea.mark_size + 2 * options.fovea.margin, &ep.mark_window.back());
       }
       ep.proprio.push_back(tinyvla::proprio_features(r.obs.T_world_tcp, r.obs.gripper_opening, r.stage));
       ep.labels.push_back(r.label);

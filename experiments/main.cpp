@@ -203,6 +203,12 @@ int main(int argc, char** argv) {
                         "projected through the recording camera; 0: none, 64 is about 25 cm on the table) to a second "
                         "encoder; with --init from a checkpoint without one, its weights grow into the new network")
       ->capture_default_str();
+  train_cmd->add_option("--mark-window", train.model.mark_window_size,
+                        "also feed a window of this many full-frame pixels centred on the grasp mark (its green "
+                        "pixels in the marked frame; after the grasp, on the TCP) to a third encoder; needs --fovea "
+                        "(0: none, 64 is about 25 cm on the table); with --init from a checkpoint without one, its "
+                        "weights grow into the new network")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   train_cmd->add_option("--fovea-shift-px", train.fovea_shift_px,
                         "random shift of the fovea window while training, +- full-frame pixels")
       ->capture_default_str();

@@ -120,11 +120,15 @@ void write_loss_curve(const std::vector<tinyvla::EpochRecord>& history, const st
 
 namespace {
 tinyvla::FoveaLoad fovea_load(const TrainCommandOptions& o) {
-  return {o.model.fovea_size, o.model.fovea_size > 0 ? std::max(0, o.fovea_shift_px) : 0};
+  return {o.model.fovea_size, o.model.fovea_size > 0 ? std::max(0, o.fovea_shift_px) : 0, o.model.mark_window_size};
 }
 }  // namespace
 
 int run_train(const TrainCommandOptions& o) {
+  if (o.model.mark_window_size > 0 && o.model.fovea_size <= 0) {
+    std::cerr << "spacevla train: --mark-window needs --fovea (the window falls back to the TCP's image)\n";
+    return 2;
+  }
   torch::set_num_threads(std::max(1, o.threads));
   tinyvla::LoadedDataset data;
   const auto t0 = std::chrono::steady_clock::now();
@@ -192,6 +196,20 @@ int run_train(const TrainCommandOptions& o) {
     return n;
   }();
   log["parameters"] = parameters;
+  if (o.model.mark_window_size > 0) {
+    // The pixel-found grasp mark against annotations.json's (features.hpp grasp_mark_centre_px).
+    const tinyvla::MarkWindowCheck c = trainer.data().mark_check();
+    const double mean_px = c.both > 0 ? c.offset_sum_px / double(c.both) : -1.0;
+    log["mark_window_check"] = {{"frames_found_and_annotated", c.both},
+                                {"mean_offset_px", mean_px},
+                                {"max_offset_px", c.offset_max_px},
+                                {"frames_found_only", c.found_only},
+                                {"frames_annotated_only", c.annotated_only}};
+    std::fprintf(stderr,
+                 "mark window: grasp mark found in %ld annotated frames (centre %.2f px from the annotation on "
+                 "average, at most %.1f), found without an annotated mark in %ld, not found in %ld annotated\n",
+                 c.both, mean_px, c.offset_max_px, c.found_only, c.annotated_only);
+  }
   std::fprintf(stderr, "tinyvla: %zu parameters, %dx%d input, chunk %d\n", parameters, o.model.image_size,
                o.model.image_size, o.model.chunk);
   // The held-out episodes' seeds (closed-loop evaluation), whether the data is marked (closed-loop

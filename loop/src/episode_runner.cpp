@@ -53,10 +53,12 @@ class NoiseStream {
     }
     // Once started (near the part, the actor's gripper open), the false close runs its steps whatever
     // the actor says: it is what a policy that closed there would do.
-    if (false_close_left_ > 0 && (closing_ || (pre_grasp && clean[6] >= 0.5 && to_grasp_m <= false_close_within_m_))) {
+    const bool may_start =
+        pre_grasp && policy::gripper_commands_open(clean[policy::kGripper]) && to_grasp_m <= false_close_within_m_;
+    if (false_close_left_ > 0 && (closing_ || may_start)) {
       closing_ = true;
       --false_close_left_;
-      a[6] = 0.0;
+      a[policy::kGripper] = policy::kGripperClosed;
     }
     return a;
   }

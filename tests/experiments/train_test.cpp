@@ -318,6 +318,59 @@ TEST(Train, WithAFoveaGrowsFromACheckpointActsAndRunsDagger) {
   fs::remove_all(plain.out_dir);
 }
 
+// train --fovea --mark-window: the loader finds the grasp mark from the collected frames' green pixels
+// wherever the frame draws two or more of its pixels, within a pixel or two of the annotated centre, and
+// nowhere else; the checkpoint records the window; a DAgger round cuts its windows too and the policy
+// acts in closed loop. Without --fovea the option is refused before anything is written.
+TEST(Train, WithAMarkWindowFindsTheGraspMarkInTheCollectedFramesAndRunsDagger) {
+  ex::TrainCommandOptions t = small_train("mark_window");
+  t.model.fovea_size = 16;
+  t.model.mark_window_size = 16;
+  t.train.epochs = 1;
+  t.dagger_rounds = 1;
+  t.dagger_episodes = 1;
+  t.dagger_epochs = 1;
+  t.dagger_max_steps = 10;
+  ASSERT_EQ(ex::run_train(t), 0);
+  const auto ck = spacevla::tinyvla::load_checkpoint((fs::path(t.out_dir) / "best").string());
+  EXPECT_EQ(ck.config.mark_window_size, 16);
+  std::ifstream in(fs::path(t.out_dir) / "training.json");
+  const nlohmann::json log = nlohmann::json::parse(in);
+  // What the frames could show, from annotations.json: a mark missed can only be a lone visible pixel
+  // (below kGraspMarkMinPixels); one found without a visible pixel only the ghost of a hidden mark.
+  long lone_pixel = 0, hidden_only = 0;
+  for (const auto& entry : fs::directory_iterator(tiny_dataset())) {
+    if (!fs::exists(entry.path() / "annotations.json")) continue;
+    std::ifstream a(entry.path() / "annotations.json");
+    const nlohmann::json annotations = nlohmann::json::parse(a);
+    for (const auto& f : annotations.at("frames"))
+      for (const auto& m : f["masks"]) {
+        if (m["kind"] != "GRASP") continue;
+        lone_pixel += m["pixel_count"] == 1 && m["hidden_pixel_count"] == 0;
+        hidden_only += m["pixel_count"] == 0 && m["hidden_pixel_count"].get<int>() > 0;
+      }
+  }
+  const auto& c = log.at("mark_window_check");
+  EXPECT_GT(c["frames_found_and_annotated"].get<long>(), 100) << c.dump();
+  EXPECT_LE(c["frames_annotated_only"].get<long>(), lone_pixel) << c.dump();
+  EXPECT_LE(c["frames_found_only"].get<long>(), hidden_only) << c.dump();
+  EXPECT_LT(c["mean_offset_px"].get<double>(), 1.0) << c.dump();  // 64² frames: the marks are small
+  EXPECT_LT(c["max_offset_px"].get<double>(), 2.0) << c.dump();
+  EXPECT_EQ(log["dagger"][0]["frames_added"].get<int>(), 10);
+  const auto s = ex::run_closed_loop(
+      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((fs::path(t.out_dir) / "best").string()); },
+      small_loop({7}, 10));
+  ASSERT_EQ(s.episodes.size(), 1u);
+  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
+  EXPECT_EQ(s.episodes[0].steps, 10);
+  fs::remove_all(t.out_dir);
+
+  ex::TrainCommandOptions no_fovea = small_train("mark_window_no_fovea");
+  no_fovea.model.mark_window_size = 16;
+  EXPECT_EQ(ex::run_train(no_fovea), 2);
+  EXPECT_FALSE(fs::exists(no_fovea.out_dir));
+}
+
 // collect lists an episode whose every attempt failed as "excluded": neither trained on nor validated
 // on (the loader once read it as a val episode, so failed demonstrations entered the val figures).
 TEST(Train, ExcludedEpisodesAreNeitherTrainNorValAndAnUnknownSplitIsNamed) {

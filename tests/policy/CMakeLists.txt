@@ -37,7 +37,7 @@ add_dependencies(policy_python_example_tests policy_server spacevla_python_stubs
 gtest_discover_tests(policy_python_example_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS "integration;python")
 
 # tinyvla (libtorch, MuJoCo-free): bins, vocabulary, checkpoints, the policy backend.
-add_executable(policy_tinyvla_tests tinyvla_test.cpp tinyvla_fovea_test.cpp)
+add_executable(policy_tinyvla_tests tinyvla_test.cpp tinyvla_fovea_test.cpp tinyvla_mark_window_test.cpp)
 target_link_libraries(policy_tinyvla_tests PRIVATE spacevla_tinyvla GTest::gtest_main)
 gtest_discover_tests(policy_tinyvla_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS unit)
 

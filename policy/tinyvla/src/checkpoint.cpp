@@ -22,6 +22,7 @@ json config_to_json(const TinyVlaConfig& c) {
   }
   if (c.fovea_size > 0)
     j["fovea"] = {{"size", c.fovea_size}, {"keypoints", c.fovea_keypoints}, {"camera", camera_to_json(c.fovea_camera)}};
+  if (c.mark_window_size > 0) j["mark_window"] = {{"size", c.mark_window_size}, {"keypoints", c.mark_window_keypoints}};
   return j;
 }
 
@@ -53,6 +54,10 @@ TinyVlaConfig config_from_json(const json& j) {
       c.fovea_size = j["fovea"].at("size").get<int>();
       c.fovea_keypoints = j["fovea"].at("keypoints").get<int>();
       c.fovea_camera = camera_from_json(j["fovea"].at("camera"), "config.fovea.camera");
+    }
+    if (j.contains("mark_window")) {
+      c.mark_window_size = j["mark_window"].at("size").get<int>();
+      c.mark_window_keypoints = j["mark_window"].at("keypoints").get<int>();
     }
   } catch (const json::exception& e) {
     throw std::invalid_argument(std::string("config: ") + e.what());
@@ -88,9 +93,9 @@ void grow_weights(const TinyVlaNet& from, TinyVlaNet& to) {
   };
   for (auto& p : to->named_parameters()) {
     if (!params.contains(p.key())) {
-      // A new module (the fovea encoder) keeps its fresh initialisation; what feeds fc1 from it starts
-      // at zero there (copy_into), so the grown network computes the checkpoint's function.
-      if (p.key().rfind("fovea_", 0) == 0) continue;
+      // A new module (the fovea or mark window encoder) keeps its fresh initialisation; what feeds fc1
+      // from it starts at zero there (copy_into), so the grown network computes the checkpoint's function.
+      if (p.key().rfind("fovea_", 0) == 0 || p.key().rfind("mark_", 0) == 0) continue;
       throw std::invalid_argument("--init: the checkpoint has no " + p.key());
     }
     copy_into(p.key(), params[p.key()], p.value());

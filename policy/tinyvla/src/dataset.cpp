@@ -3,6 +3,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -135,6 +136,10 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, b
     out->fovea.resize(samples.size());
     out->fovea_origin.resize(samples.size());
   }
+  if (fovea.mark_size > 0) {
+    out->mark_window.resize(samples.size());
+    out->mark_window_origin.resize(samples.size());
+  }
   cv::Mat3b small;
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const std::string where = samples_path.string() + ":" + std::to_string(i + 1);
@@ -200,10 +205,48 @@ void load_episode(const fs::path& root, const EpisodeRef& ref, int image_size, b
       out->fovea_origin[i] = fovea_origin(*cameras[i], T_world_tcp.translation(), fovea.size, fovea.margin);
       cut_window(rgb, out->fovea_origin[i], fovea.size + 2 * fovea.margin, &out->fovea[i]);
     }
+    if (fovea.mark_size > 0) {
+      bool on_mark = false;
+      out->mark_window_origin[i] =
+          mark_window_origin(*cameras[i], rgb, T_world_tcp.translation(), fovea.mark_size, fovea.margin, &on_mark);
+      cut_window(rgb, out->mark_window_origin[i], fovea.mark_size + 2 * fovea.margin, &out->mark_window[i]);
+      const KeypointTargets& k = out->keypoint_targets[i];
+      const bool annotated = std::isfinite(k[0]) && std::isfinite(k[1]);
+      MarkWindowCheck& c = out->mark_check;
+      if (on_mark && annotated) {
+        // Both in frame pixels: the window's centre pixel (size even: the pixel right / below the
+        // middle, as fovea_origin rounds) against the annotation's centre.
+        const double u = (k[0] + 1.0) * rgb.cols / 2.0 - 0.5, v = (k[1] + 1.0) * rgb.rows / 2.0 - 0.5;
+        const cv::Point c0 = out->mark_window_origin[i] + cv::Point(fovea.margin + fovea.mark_size / 2,
+                                                                    fovea.margin + fovea.mark_size / 2);
+        const double d = std::hypot(c0.x - u, c0.y - v);
+        ++c.both;
+        c.offset_sum_px += d;
+        c.offset_max_px = std::max(c.offset_max_px, d);
+      } else if (on_mark) {
+        ++c.found_only;
+      } else if (annotated) {
+        ++c.annotated_only;
+      }
+    }
   }
 }
 
 }  // namespace
+
+void MarkWindowCheck::add(const MarkWindowCheck& o) {
+  both += o.both;
+  found_only += o.found_only;
+  annotated_only += o.annotated_only;
+  offset_sum_px += o.offset_sum_px;
+  offset_max_px = std::max(offset_max_px, o.offset_max_px);
+}
+
+MarkWindowCheck LoadedDataset::mark_check() const {
+  MarkWindowCheck c;
+  for (const auto& e : episodes) c.add(e.mark_check);
+  return c;
+}
 
 std::size_t LoadedDataset::frames(bool train) const {
   std::size_t n = 0;
@@ -214,9 +257,11 @@ std::size_t LoadedDataset::frames(bool train) const {
 
 LoadedDataset load_dataset(const std::string& root_str, int image_size, int threads,
                            const std::function<void(int, int)>& progress, bool depth, FoveaLoad fovea) {
-  if (fovea.size < 0 || fovea.margin < 0 || (fovea.size == 0 && fovea.margin > 0))
+  if (fovea.size < 0 || fovea.margin < 0 || fovea.mark_size < 0 || (fovea.size == 0 && fovea.margin > 0) ||
+      (fovea.size == 0 && fovea.mark_size > 0))
     throw std::invalid_argument("load_dataset: fovea size " + std::to_string(fovea.size) + ", margin " +
-                                std::to_string(fovea.margin));
+                                std::to_string(fovea.margin) + ", mark window " + std::to_string(fovea.mark_size) +
+                                " (a mark window needs a fovea)");
   const fs::path root(root_str);
   if (!fs::is_directory(root)) throw DatasetError(root_str + ": not a directory");
   const fs::path manifest_path = root / "dataset.json";

@@ -35,10 +35,9 @@ void downsample_depth(const cv::Mat1f& depth_m, int image_size, DepthMm* out) {
   (same_size ? filled : small).convertTo(*out, CV_16U, 1000.0);  // rounds and saturates
 }
 
-cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp, int size, int margin) {
-  Eigen::Vector2d uv(0.5 * (camera.intrinsics.width - 1), 0.5 * (camera.intrinsics.height - 1));
-  if (!camera.project_world(p_world_tcp, &uv) || !uv.allFinite())
-    uv = Eigen::Vector2d(0.5 * (camera.intrinsics.width - 1), 0.5 * (camera.intrinsics.height - 1));
+namespace {
+cv::Point window_origin_at(const projection::Camera& camera, Eigen::Vector2d uv, int size, int margin) {
+  if (!uv.allFinite()) uv = Eigen::Vector2d(0.5 * (camera.intrinsics.width - 1), 0.5 * (camera.intrinsics.height - 1));
   // Far outside the frame the window would only repeat the border: keep it touching the frame.
   const double lim = 1e6;
   const int u = static_cast<int>(std::lround(std::clamp(uv.x(), -lim, lim)));
@@ -47,6 +46,42 @@ cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& 
   const int ox = std::clamp(u - half, -size + 1, camera.intrinsics.width - 1) - margin;
   const int oy = std::clamp(v - half, -size + 1, camera.intrinsics.height - 1) - margin;
   return {ox, oy};
+}
+}  // namespace
+
+cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp, int size, int margin) {
+  Eigen::Vector2d uv(std::nan(""), std::nan(""));
+  if (!camera.project_world(p_world_tcp, &uv)) uv = Eigen::Vector2d(std::nan(""), std::nan(""));
+  return window_origin_at(camera, uv, size, margin);
+}
+
+bool grasp_mark_centre_px(const cv::Mat3b& rgb, Eigen::Vector2d* centre_uv_px) {
+  if (rgb.empty()) throw std::invalid_argument("tinyvla: empty frame");
+  // Called every control step: one pass, no allocation.
+  long n = 0;
+  double su = 0, sv = 0;
+  for (int v = 0; v < rgb.rows; ++v) {
+    const cv::Vec3b* row = rgb.ptr<cv::Vec3b>(v);
+    for (int u = 0; u < rgb.cols; ++u) {
+      const int g = row[u][1];
+      if (g - std::max<int>(row[u][0], row[u][2]) >= kGraspMarkGreenExcess) {
+        ++n;
+        su += u;
+        sv += v;
+      }
+    }
+  }
+  if (n < kGraspMarkMinPixels) return false;
+  *centre_uv_px = Eigen::Vector2d(su / double(n), sv / double(n));
+  return true;
+}
+
+cv::Point mark_window_origin(const projection::Camera& camera, const cv::Mat3b& rgb_marked,
+                             const Eigen::Vector3d& p_world_tcp, int size, int margin, bool* on_mark) {
+  Eigen::Vector2d uv;
+  const bool found = grasp_mark_centre_px(rgb_marked, &uv);
+  if (on_mark) *on_mark = found;
+  return found ? window_origin_at(camera, uv, size, margin) : fovea_origin(camera, p_world_tcp, size, margin);
 }
 
 void cut_window(const cv::Mat3b& frame, cv::Point origin, int side, cv::Mat3b* out) {

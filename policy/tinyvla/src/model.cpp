@@ -14,6 +14,22 @@ nn::Sequential conv_block(nn::Sequential seq, int in, int out, int kernel, int s
   seq->push_back(nn::ReLU());
   return seq;
 }
+// A window's encoder. In: RGB + the window's CoordConv channels. The fovea's: one stride-2 convolution,
+// then full resolution: cells of 2 frame pixels (0.7 cm on the table), for the last centimetre. The
+// mark window's (second_stride 2): cells of 4 frame pixels, at a quarter of the cost: it is there to
+// tell what the mark is on (a handle, a rim, which part), not to place the fingers.
+nn::Sequential window_encoder(int second_stride) {
+  nn::Sequential fe;
+  fe = conv_block(fe, 5, kFoveaChannels1, 5, 2);
+  fe = conv_block(fe, kFoveaChannels1, kFoveaChannels2, 3, second_stride);
+  fe = conv_block(fe, kFoveaChannels2, kFoveaChannels2, 3, 1);
+  return fe;
+}
+
+torch::Tensor window_coords(int64_t F) {
+  const auto lin = torch::linspace(-1.0, 1.0, F);
+  return torch::stack({lin.view({1, -1}).expand({F, F}), lin.view({-1, 1}).expand({F, F})}).unsqueeze(0).contiguous();
+}
 }  // namespace
 
 TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
@@ -44,25 +60,28 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
                                   " must be >= 16 and even, fovea_keypoints >= 1");
     if (const std::string e = projection::check_camera(c.fovea_camera, "tinyvla: fovea_camera"); !e.empty())
       throw std::invalid_argument(e);
-    // One stride-2 convolution, then full resolution: cells of 2 frame pixels (0.7 cm on the table).
-    nn::Sequential fe;
-    fe = conv_block(fe, 5, kFoveaChannels1, 5, 2);
-    fe = conv_block(fe, kFoveaChannels1, kFoveaChannels2, 3, 1);
-    fe = conv_block(fe, kFoveaChannels2, kFoveaChannels2, 3, 1);
-    fovea_encoder_ = register_module("fovea_encoder", fe);
+    fovea_encoder_ = register_module("fovea_encoder", window_encoder(1));
     fovea_keypoint_conv_ =
         register_module("fovea_keypoint_conv", nn::Conv2d(nn::Conv2dOptions(kFoveaChannels2, c.fovea_keypoints, 1)));
-    const auto flin = torch::linspace(-1.0, 1.0, c.fovea_size);
-    const int64_t F = c.fovea_size;
-    fovea_coords_ = register_buffer(
-        "fovea_coords",
-        torch::stack({flin.view({1, -1}).expand({F, F}), flin.view({-1, 1}).expand({F, F})}).unsqueeze(0).contiguous());
+    fovea_coords_ = register_buffer("fovea_coords", window_coords(c.fovea_size));
     fovea_features = 2 * c.fovea_keypoints + kFoveaChannels2;
   }
+  int mark_features = 0;
+  if (c.mark_window_size > 0) {
+    if (c.fovea_size <= 0) throw std::invalid_argument("tinyvla: a mark window needs a fovea (its camera and fallback)");
+    if (c.mark_window_size < 16 || c.mark_window_size % 4 != 0 || c.mark_window_keypoints < 1)
+      throw std::invalid_argument("tinyvla: mark_window_size " + std::to_string(c.mark_window_size) +
+                                  " must be >= 16 and a multiple of 4, mark_window_keypoints >= 1");
+    mark_encoder_ = register_module("mark_encoder", window_encoder(2));
+    mark_keypoint_conv_ = register_module(
+        "mark_keypoint_conv", nn::Conv2d(nn::Conv2dOptions(kFoveaChannels2, c.mark_window_keypoints, 1)));
+    mark_coords_ = register_buffer("mark_coords", window_coords(c.mark_window_size));
+    mark_features = 2 * c.mark_window_keypoints + kFoveaChannels2;
+  }
   // fc1's inputs, in this order (grow_weights appends columns): keypoints, pooled, text, proprio,
-  // depth points, fovea.
+  // depth points, fovea, mark window.
   fc1_ = register_module("fc1", nn::Linear(2 * c.keypoints + c.channels3 + proprio_features + c.word_dim +
-                                               point_features + fovea_features,
+                                               point_features + fovea_features + mark_features,
                                            c.hidden));
   fc2_ = register_module("fc2", nn::Linear(c.hidden, c.hidden));
   to_mixture_ = register_module("to_mixture", nn::Linear(c.hidden, c.chunk * kActionDims * c.mixture_components * 3));
@@ -99,9 +118,9 @@ torch::Tensor spatial_softmax(const torch::Tensor& maps, torch::Tensor* kx, torc
 }  // namespace
 
 torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::Tensor& depth_m,
-                                      const torch::Tensor& fovea, const torch::Tensor& proprio,
-                                      const torch::Tensor& words, torch::Tensor* keypoint_log_maps,
-                                      torch::Tensor* fovea_log_maps) {
+                                      const torch::Tensor& fovea, const torch::Tensor& mark_window,
+                                      const torch::Tensor& proprio, const torch::Tensor& words,
+                                      torch::Tensor* keypoint_log_maps, torch::Tensor* fovea_log_maps) {
   // Depth enters the convolutions standardised around the tabletop's range (~0.6 .. 1.4 m away) and
   // the MLP as points scaled to ~unit range: kDepthCentreM +- kDepthScaleM.
   constexpr double kDepthCentreM = 1.0, kDepthScaleM = 0.25;
@@ -160,6 +179,17 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
     if (fovea_log_maps) *fovea_log_maps = flog;
     fovea_keypoints_xy_ = torch::stack({fx, fy}, -1).detach();
     parts.insert(parts.end(), {fx, fy, ff.mean({2, 3})});
+  }
+  if (config_.mark_window_size > 0) {
+    const int64_t M = config_.mark_window_size;
+    if (!mark_window.defined() || mark_window.dim() != 4 || mark_window.size(0) != B || mark_window.size(1) != 3 ||
+        mark_window.size(2) != M || mark_window.size(3) != M)
+      throw std::invalid_argument("tinyvla: this network takes a mark window, (B, 3, " + std::to_string(M) + ", " +
+                                  std::to_string(M) + ") in [0, 1]");
+    auto mf = mark_encoder_->forward(torch::cat({mark_window, mark_coords_.expand({B, 2, M, M})}, 1));
+    torch::Tensor mx, my;
+    spatial_softmax(mark_keypoint_conv_->forward(mf), &mx, &my);
+    parts.insert(parts.end(), {mx, my, mf.mean({2, 3})});
   }
   auto h = torch::relu(fc1_->forward(torch::cat(parts, 1)));
   h = torch::relu(fc2_->forward(h));

@@ -21,6 +21,7 @@ TinyVlaPolicy::TinyVlaPolicy(Checkpoint checkpoint, TinyVlaPolicyOptions options
   image_u8_ = torch::empty({1, 3, S, S}, torch::kUInt8);
   if (checkpoint_.config.use_depth) depth_ = torch::empty({1, 1, S, S}, torch::kFloat);
   if (const int F = checkpoint_.config.fovea_size; F > 0) fovea_u8_ = torch::empty({1, 3, F, F}, torch::kUInt8);
+  if (const int M = checkpoint_.config.mark_window_size; M > 0) mark_u8_ = torch::empty({1, 3, M, M}, torch::kUInt8);
 }
 
 policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, policy::Clock::time_point deadline) {
@@ -67,6 +68,13 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
     cut_window(input.rgb_marked, origin, cfg.fovea_size, &fovea_);
     put_image(fovea_, 0, fovea_u8_);
   }
+  if (cfg.mark_window_size > 0) {
+    // A mark window implies a fovea: the frame size and `robot` were checked above.
+    const cv::Point origin = mark_window_origin(cfg.fovea_camera, input.rgb_marked,
+                                                input.robot->T_world_tcp.translation(), cfg.mark_window_size, 0);
+    cut_window(input.rgb_marked, origin, cfg.mark_window_size, &mark_);
+    put_image(mark_, 0, mark_u8_);
+  }
   Proprio raw{};
   if (input.robot) raw = proprio_features(input.robot->T_world_tcp, input.robot->gripper_opening, input.stage);
   const Proprio p = checkpoint_.proprio.apply(raw);
@@ -79,7 +87,9 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
                                    torch::kInt64)
                       .clone();
     const torch::Tensor fovea = cfg.fovea_size > 0 ? to_float_image(fovea_u8_) : torch::Tensor();
-    chunk_n = decode_expectation(checkpoint_.net->forward(to_float_image(image_u8_), depth_, fovea, proprio, word_t))[0];
+    const torch::Tensor mark = cfg.mark_window_size > 0 ? to_float_image(mark_u8_) : torch::Tensor();
+    chunk_n = decode_expectation(
+        checkpoint_.net->forward(to_float_image(image_u8_), depth_, fovea, mark, proprio, word_t, nullptr, nullptr))[0];
   }
   std::vector<policy::Action> chunk(static_cast<std::size_t>(cfg.chunk));
   auto acc = chunk_n.accessor<float, 2>();
@@ -108,7 +118,7 @@ policy::PolicyOutput TinyVlaPolicy::predict(const policy::PolicyInput& input, po
   }
   auto finish = [&](const policy::Action& n) {
     policy::Action a = normalizer_->unnormalize(n);
-    a[policy::kGripper] = a[policy::kGripper] >= 0.5 ? policy::kGripperOpen : policy::kGripperClosed;
+    a[policy::kGripper] = policy::gripper_commands_open(a[policy::kGripper]) ? policy::kGripperOpen : policy::kGripperClosed;
     return a;
   };
   policy::PolicyOutput out;

@@ -50,6 +50,10 @@ Trainer::Trainer(TinyVlaConfig config, LoadedDataset data, uint64_t seed)
                                   std::to_string(data_.fovea.size));
     config_.fovea_camera = *data_.camera;
   }
+  if (config_.mark_window_size > 0 && data_.fovea.mark_size != config_.mark_window_size)
+    throw std::invalid_argument("tinyvla: a mark-window network of " + std::to_string(config_.mark_window_size) +
+                                " px needs a dataset loaded with that mark window (FoveaLoad mark_size), has " +
+                                std::to_string(data_.fovea.mark_size));
   normalizer_ = std::make_unique<policy::ActionNormalizer>(data_.statistics.at(data_.unnorm_key).action);
   net_ = TinyVlaNet(config_);
   rebuild_index();
@@ -81,6 +85,13 @@ void Trainer::add_episode(EpisodeFrames episode) {
   if (config_.fovea_size > 0 && (episode.fovea.size() != episode.images.size() ||
                                  episode.fovea_origin.size() != episode.images.size()))
     throw std::invalid_argument("tinyvla: an added episode without one fovea window per image, for a fovea network");
+  if (config_.mark_window_size > 0 && episode.mark_window.size() != episode.images.size())
+    throw std::invalid_argument("tinyvla: an added episode without one mark window per image, for a mark-window network");
+  const int mark_side = config_.mark_window_size + 2 * data_.fovea.margin;
+  for (const auto& w : episode.mark_window)
+    if (w.rows != mark_side || w.cols != mark_side)
+      throw std::invalid_argument("tinyvla: an added episode's mark windows are " + std::to_string(w.cols) +
+                                  " px, this dataset's " + std::to_string(mark_side));
   const int window = config_.fovea_size + 2 * data_.fovea.margin;
   for (const auto& w : episode.fovea)
     if (w.rows != window || w.cols != window)
@@ -94,10 +105,12 @@ void Trainer::add_episode(EpisodeFrames episode) {
 void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& out) {
   const int64_t B = static_cast<int64_t>(batch.size());
   const int S = config_.image_size, K = config_.chunk, F = config_.fovea_size;
-  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt] = out;
+  auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt, mark_u8] = out;
   images_u8 = torch::empty({B, 3, S, S}, torch::kUInt8);
   fovea_u8 = F > 0 ? torch::empty({B, 3, F, F}, torch::kUInt8) : torch::Tensor();
   fovea_marks = F > 0 ? torch::empty({B, 4}, torch::kFloat) : torch::Tensor();
+  const int M = config_.mark_window_size;
+  mark_u8 = M > 0 ? torch::empty({B, 3, M, M}, torch::kUInt8) : torch::Tensor();
   depth = config_.use_depth ? torch::empty({B, 1, S, S}, torch::kFloat) : torch::Tensor();
   proprio = torch::empty({B, kProprioDims}, torch::kFloat);
   words = torch::empty({B, static_cast<int64_t>(InstructionVocab::kMaxWords)}, torch::kInt64);
@@ -146,6 +159,17 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
         fm[b][2 * k] = w[0];
         fm[b][2 * k + 1] = w[1];
       }
+    }
+    if (M > 0) {
+      // Its own shift, like the fovea's, within the same margin.
+      const int margin = data_.fovea.margin;
+      int ox = margin, oy = margin;
+      if (augment && margin > 0) {
+        std::uniform_int_distribution<int> s(0, 2 * margin);
+        ox = s(rng_);
+        oy = s(rng_);
+      }
+      put_image(ep.mark_window[static_cast<std::size_t>(t)](cv::Rect(ox, oy, M, M)), b, mark_u8);
     }
     const Proprio p = proprio_.apply(ep.proprio[static_cast<std::size_t>(t)]);
     for (int i = 0; i < kProprioDims; ++i) p_acc[b][i] = p[i];
@@ -236,7 +260,7 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
                                order.begin() + static_cast<long>(std::min(order.size(), i + options.batch)));
       Batch in;
       fill_batch(batch, true, in);
-      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt] = in;
+      const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt, mark_u8] = in;
       auto images = to_float_image(images_u8);
       const int64_t B = images.size(0);
       std::vector<float> gain(static_cast<std::size_t>(B)), bias(static_cast<std::size_t>(B));
@@ -249,9 +273,12 @@ void Trainer::train(const TrainOptions& options, const std::function<void(EpochR
       images = ((images - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
       torch::Tensor fovea;  // the same brightness and contrast as its frame
       if (fovea_u8.defined()) fovea = ((to_float_image(fovea_u8) - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
+      torch::Tensor mark_window;
+      if (mark_u8.defined()) mark_window = ((to_float_image(mark_u8) - 0.5) * g + 0.5 + bi).clamp(0.0, 1.0);
       torch::Tensor log_maps, fovea_log_maps;
-      const auto ce = cross_entropy(net_->forward(images, depth, fovea, proprio, words, &log_maps, &fovea_log_maps),
-                                    targets, options.sigma_bins);  // (B, K, 7)
+      const auto ce = cross_entropy(
+          net_->forward(images, depth, fovea, mark_window, proprio, words, &log_maps, &fovea_log_maps), targets,
+          options.sigma_bins);  // (B, K, 7)
       auto action_loss = ce.mean();
       auto loss = action_loss;
       if (options.gripper_change_weight != 1.0) {
@@ -350,9 +377,11 @@ EpochRecord Trainer::validate() {
     }
     Batch in;
     fill_batch(batch, false, in);
-    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt] = in;
+    const auto& [images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks, gripper_change, tilt, mark_u8] = in;
     auto logits = net_->forward(to_float_image(images_u8), depth,
-                                fovea_u8.defined() ? to_float_image(fovea_u8) : torch::Tensor(), proprio, words);
+                                fovea_u8.defined() ? to_float_image(fovea_u8) : torch::Tensor(),
+                                mark_u8.defined() ? to_float_image(mark_u8) : torch::Tensor(), proprio, words,
+                                nullptr, nullptr);
     const torch::Tensor keypoints_xy = net_->last_keypoints();
     const torch::Tensor decoded = decode_expectation(logits);  // (b, K, 7) normalised
     auto pa = decoded.accessor<float, 3>();
@@ -421,17 +450,19 @@ void Trainer::load_weights(const Checkpoint& ck) {
   }
   // A network without depth grows into this one with it: the new input channel and the 3D keypoints'
   // columns start at zero, so training starts from exactly the checkpoint's function.
-  // Likewise one without a fovea into one with it (the fovea encoder starts fresh, its fc1 columns at
-  // zero), or both.
+  // Likewise one without a fovea or a mark window into one with it (the new encoder starts fresh, its fc1
+  // columns at zero), or several.
   auto grown = mine;
   const bool depth_added = config_.use_depth && !ck.config.use_depth;
   const bool fovea_added = config_.fovea_size > 0 && ck.config.fovea_size == 0;
+  const bool mark_added = config_.mark_window_size > 0 && ck.config.mark_window_size == 0;
+  if (mark_added) grown.erase("mark_window");
   if (depth_added) {
     grown.erase("use_depth");
     grown.erase("tan_half_fov");
   }
   if (fovea_added) grown.erase("fovea");
-  if ((depth_added || fovea_added) && grown == theirs) {
+  if ((depth_added || fovea_added || mark_added) && grown == theirs) {
     grow_weights(ck.net, net_);
     return;
   }

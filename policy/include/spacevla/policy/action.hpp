@@ -34,6 +34,9 @@ inline constexpr double kMaxAcceptedTranslation_m = 0.5;                     // 
 inline constexpr double kMaxAcceptedRotation_rad = 3.14159265358979323846;  // per component (pi)
 inline constexpr double kGripperClosed = 0.0;
 inline constexpr double kGripperOpen = 1.0;
+// How a gripper command in [0, 1] reads as a binary one (policies snap to it, labels and traces read
+// it): open from halfway.
+inline constexpr bool gripper_commands_open(double gripper) { return gripper >= 0.5; }
 
 // The accepted range [lo, hi] of component i (i < kActionSize).
 double action_lower_bound(std::size_t i);

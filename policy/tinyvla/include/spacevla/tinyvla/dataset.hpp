@@ -35,6 +35,15 @@ class DatasetError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// The mark window's centre, found from the green pixels, against the grasp mark's centre that
+// annotations.json records (the projection's, of the visible and hidden footprint): frames where both
+// have it and the offset between them, frames where only one has it.
+struct MarkWindowCheck {
+  long both = 0, found_only = 0, annotated_only = 0;
+  double offset_sum_px = 0, offset_max_px = 0;
+  void add(const MarkWindowCheck& o);
+};
+
 struct EpisodeFrames {
   std::string name;                    // directory (or "dagger-r1-seed-7")
   std::string instruction;
@@ -51,13 +60,21 @@ struct EpisodeFrames {
   // the TCP's image and its top-left pixel there (features.hpp fovea_origin / cut_window).
   std::vector<cv::Mat3b> fovea;
   std::vector<cv::Point> fovea_origin;
+  // Loaded with a mark window (FoveaLoad mark_size): per image, the (mark_size + 2 margin)² window
+  // around the grasp mark the frame shows, else around the TCP (features.hpp mark_window_origin).
+  std::vector<cv::Mat3b> mark_window;
+  std::vector<cv::Point> mark_window_origin;
+  MarkWindowCheck mark_check;  // how the pixel-found grasp mark agreed with annotations.json
 };
 
 // What load_dataset cuts around the TCP (model.hpp fovea_size): windows of size + 2 margin pixels, the
 // margin being the training's random-shift room. size 0: none.
+// mark_size: likewise around the grasp mark (model.hpp mark_window_size), with the same margin; it needs
+// a fovea (the recording camera and the TCP fallback are the fovea's).
 struct FoveaLoad {
   int size = 0;
   int margin = 0;
+  int mark_size = 0;
 };
 
 struct LoadedDataset {
@@ -71,6 +88,7 @@ struct LoadedDataset {
   std::optional<projection::Camera> camera;        // the first episode's (with a fovea: every episode's)
   FoveaLoad fovea;                                 // every episode's fovea windows are loaded so
   std::size_t frames(bool train) const;
+  MarkWindowCheck mark_check() const;              // summed over the episodes
 };
 
 // Reads `root`. image_size: the side frames are downsampled to. `progress(done, total)` after each

@@ -57,6 +57,23 @@ cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& 
 // The side² pixels of `frame` from `origin` into `out` (reusing its buffer); pixels beyond the frame
 // repeat its border, as the random shifts do.
 void cut_window(const cv::Mat3b& frame, cv::Point origin, int side, cv::Mat3b* out);
+// The mark window (model.hpp mark_window_size): the window centred on the grasp mark as the frame shows
+// it, found from the pixels alone so training and acting agree and a policy needs nothing but the marked
+// frame. A grasp-mark pixel is one the overlay turned green: its green exceeds both red and blue by at
+// least kGraspMarkGreenExcess. Compositing (1 - a) x + a (0, 255, 0) at the overlay's default a = 0.5
+// gives g - max(r, b) >= 127 - (max(r, b) - g) / 2 on any pixel whose own green is within ~125 of its
+// red and blue, while the scene (grey parts, brown table, blue arm, the blue place mark) stays below
+// 0; the ghost hatch of a hidden part is drawn at the same alpha and counts, its faint fill does not.
+inline constexpr int kGraspMarkGreenExcess = 64;
+inline constexpr int kGraspMarkMinPixels = 2;
+// The centroid (pixels, u right, v down) of the frame's grasp-mark pixels; false where fewer than
+// kGraspMarkMinPixels are (no grasp anchor drawn: after the grasp, no anchors, off-frame).
+bool grasp_mark_centre_px(const cv::Mat3b& rgb_marked, Eigen::Vector2d* centre_uv_px);
+// The mark window's top-left pixel: size² centred on the grasp mark's centroid, widened by `margin` as
+// fovea_origin is; where the frame shows no grasp mark, on the TCP's image (fovea_origin): after the
+// grasp the window follows the gripper. *on_mark (optional) says which.
+cv::Point mark_window_origin(const projection::Camera& camera, const cv::Mat3b& rgb_marked,
+                             const Eigen::Vector3d& p_world_tcp, int size, int margin, bool* on_mark = nullptr);
 // A window target: frame-normalised keypoint coordinates (KeypointTargets, of a width x height frame)
 // -> the same point in a side² window at `origin`, window-normalised; NaN stays NaN, and a point
 // outside the window becomes NaN (the window does not show it).

@@ -40,6 +40,16 @@
 //     fingers meet the mark, and its centre is the TCP exactly, so "where is the mark relative to the
 //     gripper" is read off the window instead of inferred across the whole table. Its keypoints 0 / 1
 //     may be supervised onto the grasp / place mark (in window coordinates), like the main ones.
+//   * With mark_window_size (needs a fovea), a third encoder sees a window of the full-resolution frame
+//     centred on the grasp mark as the frame shows it (its green pixels, features.hpp
+//     mark_window_origin; after the grasp, on the TCP). It is the fovea's encoder with a second stride
+//     (cells of 4 frame pixels, a quarter of the cost) and its own weights: it is there to tell what the
+//     mark is on, not to place the fingers. Why it was tried: a side grasp (pot and mug handles, the
+//     thermos body) starts by tilting the tool at the controller's limit from the first step, so which
+//     grasp the mark asks for is decided from the few 128² pixels around it, and the TCP's fovea is
+//     elsewhere until the gripper arrives; the window shows the part under the mark at the frame's own
+//     resolution from step 0. Measured, it did not change which side grasps start (docs/DESIGN.md §3):
+//     the first-step decision fails on layouts, not on pixels.
 #pragma once
 
 #include <torch/torch.h>
@@ -79,6 +89,10 @@ struct TinyVlaConfig {
   int fovea_size = 0;
   int fovea_keypoints = 16;
   projection::Camera fovea_camera;
+  // The grasp-mark window (above): 0 = none; else its side in frame pixels and its keypoints. Cut
+  // from the fovea's camera's frames.
+  int mark_window_size = 0;
+  int mark_window_keypoints = 16;
 };
 
 // Channels of the fovea encoder's three convolutions (fixed: the window is small).
@@ -108,7 +122,14 @@ class TinyVlaNetImpl : public torch::nn::Module {
   // keypoints' log-softmax maps (B, fovea_keypoints, F/2, F/2).
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& depth_m, const torch::Tensor& fovea,
                         const torch::Tensor& proprio, const torch::Tensor& words,
-                        torch::Tensor* keypoint_log_maps = nullptr, torch::Tensor* fovea_log_maps = nullptr);
+                        torch::Tensor* keypoint_log_maps = nullptr, torch::Tensor* fovea_log_maps = nullptr) {
+    return forward(images, depth_m, fovea, torch::Tensor(), proprio, words, keypoint_log_maps, fovea_log_maps);
+  }
+  // The same with the mark window, float (B, 3, M, M) in [0, 1], M = mark_window_size, which a mark-window
+  // network requires (std::invalid_argument without it) and any other ignores.
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& depth_m, const torch::Tensor& fovea,
+                        const torch::Tensor& mark_window, const torch::Tensor& proprio, const torch::Tensor& words,
+                        torch::Tensor* keypoint_log_maps, torch::Tensor* fovea_log_maps);
 
   // The spatial-softmax keypoints of the last forward(), detached: (B, keypoints, 2) in image-normalised
   // coordinates (keypoint_xy_of_pixel), for pictures of what the network attends to.
@@ -134,6 +155,9 @@ class TinyVlaNetImpl : public torch::nn::Module {
   torch::nn::Sequential fovea_encoder_{nullptr};
   torch::nn::Conv2d fovea_keypoint_conv_{nullptr};
   torch::Tensor fovea_coords_;               // (1, 2, F, F) CoordConv channels of the window
+  torch::nn::Sequential mark_encoder_{nullptr};
+  torch::nn::Conv2d mark_keypoint_conv_{nullptr};
+  torch::Tensor mark_coords_;                // (1, 2, M, M)
   torch::Tensor keypoints_xy_;
   torch::Tensor points_cam_;
   torch::Tensor fovea_keypoints_xy_;

@@ -63,6 +63,8 @@ class TinyVlaPolicy : public policy::Policy {
   torch::Tensor depth_;  // (1, 1, S, S) metres; undefined for a network without depth
   cv::Mat3b fovea_;
   torch::Tensor fovea_u8_;  // (1, 3, F, F); undefined for a network without a fovea
+  cv::Mat3b mark_;
+  torch::Tensor mark_u8_;   // (1, 3, M, M); undefined for a network without a mark window
 };
 
 }  // namespace spacevla::tinyvla

@@ -78,10 +78,10 @@ inline constexpr double kTiltLabelMinRad = 0.055;
 // on a part, at most 0.817.
 inline constexpr double kGripperOpenStateMin = 0.9;
 
-// Whether a label's gripper command (>= 0.5: open) differs from the state of a gripper at `opening`
-// (proprioception, 0 closed .. 1 open): the start of a close or of a release.
+// Whether a label's gripper command (policy::gripper_commands_open) differs from the state of a gripper
+// at `opening` (proprioception, 0 closed .. 1 open): the start of a close or of a release.
 inline bool label_changes_gripper(double label_gripper, double opening) {
-  return (label_gripper >= 0.5) != (opening >= kGripperOpenStateMin);
+  return policy::gripper_commands_open(label_gripper) != (opening >= kGripperOpenStateMin);
 }
 
 struct EpochRecord {
@@ -158,9 +158,10 @@ class Trainer {
     torch::Tensor images_u8, depth, fovea_u8, proprio, words, targets, marks, fovea_marks;
     torch::Tensor gripper_change;  // (B, chunk) 1 where the label's gripper differs from the state's, else 0
     torch::Tensor tilt;            // (B, chunk) 1 where the label's |roll| or |pitch| >= kTiltLabelMinRad, else 0
+    torch::Tensor mark_u8;         // (B, 3, M, M) the mark window
   };
-  // depth, fovea_u8 and fovea_marks ((B, 4): grasp and place mark in window coordinates): undefined
-  // unless the network takes them.
+  // depth, fovea_u8, fovea_marks ((B, 4): grasp and place mark in window coordinates) and mark_u8:
+  // undefined unless the network takes them.
   void fill_batch(const std::vector<Index>& batch, bool augment, Batch& out);
   // The soft cross-entropy of every (sample, chunk step, dimension): (B, chunk, 7).
   torch::Tensor cross_entropy(const torch::Tensor& logits, const torch::Tensor& targets, double sigma_bins) const;
