@@ -84,6 +84,23 @@ ex::TrainCommandOptions one_epoch_grown(const std::string& name, ex::TrainComman
   return t;
 }
 
+// One DAgger round of one 10-step episode and one epoch.
+void add_one_dagger_round(ex::TrainCommandOptions* t) {
+  t->dagger_rounds = 1;
+  t->dagger_episodes = 1;
+  t->dagger_epochs = 1;
+  t->dagger_max_steps = 10;
+}
+
+// The checkpoint acts in closed loop on the frames the simulator renders for 10 steps (seed 7).
+void expect_ten_closed_loop_steps(const fs::path& checkpoint_dir) {
+  const auto s = ex::run_closed_loop(
+      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>(checkpoint_dir.string()); }, small_loop({7}, 10));
+  ASSERT_EQ(s.episodes.size(), 1u);
+  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
+  EXPECT_EQ(s.episodes[0].steps, 10);
+}
+
 }  // namespace
 
 TEST(Train, TrainsValidatesAndWritesACheckpointThatActs) {
@@ -287,10 +304,7 @@ TEST(Train, WithAFoveaGrowsFromACheckpointActsAndRunsDagger) {
   ex::TrainCommandOptions plain;
   ex::TrainCommandOptions t = one_epoch_grown("fovea", &plain);
   t.model.fovea_size = 16;
-  t.dagger_rounds = 1;
-  t.dagger_episodes = 1;
-  t.dagger_epochs = 1;
-  t.dagger_max_steps = 10;
+  add_one_dagger_round(&t);
   ASSERT_EQ(ex::run_train(t), 0);
   const auto ck = spacevla::tinyvla::load_checkpoint((fs::path(t.out_dir) / "best").string());
   EXPECT_EQ(ck.config.fovea_size, 16);
@@ -301,12 +315,7 @@ TEST(Train, WithAFoveaGrowsFromACheckpointActsAndRunsDagger) {
   ASSERT_EQ(log["epochs"].size(), 2u);
   for (const auto& e : log["epochs"]) EXPECT_GE(e["fovea_grasp_mark_error_px"].get<double>(), 0) << e.dump();
   EXPECT_EQ(log["dagger"][0]["frames_added"].get<int>(), 10);
-  const auto s = ex::run_closed_loop(
-      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((fs::path(t.out_dir) / "best").string()); },
-      small_loop({7}, 10));
-  ASSERT_EQ(s.episodes.size(), 1u);
-  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
-  EXPECT_EQ(s.episodes[0].steps, 10);
+  expect_ten_closed_loop_steps(fs::path(t.out_dir) / "best");
   // Frames of another size than the recording camera's: the episode ends on the policy's error.
   ex::ClosedLoopOptions other = small_loop({7}, 10);
   other.width = other.height = 48;
@@ -327,10 +336,7 @@ TEST(Train, WithAMarkWindowFindsTheGraspMarkInTheCollectedFramesAndRunsDagger) {
   t.model.fovea_size = 16;
   t.model.mark_window_size = 16;
   t.train.epochs = 1;
-  t.dagger_rounds = 1;
-  t.dagger_episodes = 1;
-  t.dagger_epochs = 1;
-  t.dagger_max_steps = 10;
+  add_one_dagger_round(&t);
   ASSERT_EQ(ex::run_train(t), 0);
   const auto ck = spacevla::tinyvla::load_checkpoint((fs::path(t.out_dir) / "best").string());
   EXPECT_EQ(ck.config.mark_window_size, 16);
@@ -357,12 +363,7 @@ TEST(Train, WithAMarkWindowFindsTheGraspMarkInTheCollectedFramesAndRunsDagger) {
   EXPECT_LT(c["mean_offset_px"].get<double>(), 1.0) << c.dump();  // 64² frames: the marks are small
   EXPECT_LT(c["max_offset_px"].get<double>(), 2.0) << c.dump();
   EXPECT_EQ(log["dagger"][0]["frames_added"].get<int>(), 10);
-  const auto s = ex::run_closed_loop(
-      [&] { return std::make_unique<spacevla::tinyvla::TinyVlaPolicy>((fs::path(t.out_dir) / "best").string()); },
-      small_loop({7}, 10));
-  ASSERT_EQ(s.episodes.size(), 1u);
-  EXPECT_EQ(s.episodes[0].end_reason, "time_limit") << s.episodes[0].message;
-  EXPECT_EQ(s.episodes[0].steps, 10);
+  expect_ten_closed_loop_steps(fs::path(t.out_dir) / "best");
   fs::remove_all(t.out_dir);
 
   ex::TrainCommandOptions no_fovea = small_train("mark_window_no_fovea");

@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <string>
 
 #include "spacevla/tinyvla/checkpoint.hpp"
@@ -17,6 +18,16 @@ inline std::string statistics_json(const std::string& key) {
                            {"q01", {-0.01, -0.01, -0.01, -0.1, -0.1, -0.1, 0}}, {"q99", {0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 1}},
                            {"mask", {true, true, true, true, true, true, false}}};
   return nlohmann::json{{key, {{"action", action}, {"num_transitions", 10}, {"num_trajectories", 1}}}}.dump();
+}
+
+// A 64 x 48 camera 1 m above the origin looking straight down (optical axis -z of the world): world x
+// is image right, world y image up, 50 px per metre-at-1-m.
+inline projection::Camera down_camera() {
+  projection::Camera c;
+  c.intrinsics = {64, 48, 50.0, 50.0, 31.5, 23.5};
+  c.T_world_cam.translation() = Eigen::Vector3d(0, 0, 1);
+  c.T_world_cam.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  return c;
 }
 
 inline Checkpoint small_checkpoint(uint64_t seed = 1) {

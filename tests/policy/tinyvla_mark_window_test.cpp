@@ -19,15 +19,6 @@ using namespace spacevla::tinyvla::testing;
 
 namespace {
 
-// A 64 x 48 camera 1 m above the origin looking straight down.
-projection::Camera down_camera() {
-  projection::Camera c;
-  c.intrinsics = {64, 48, 50.0, 50.0, 31.5, 23.5};
-  c.T_world_cam.translation() = Eigen::Vector3d(0, 0, 1);
-  c.T_world_cam.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
-  return c;
-}
-
 // A visible rectangular footprint (what the anchor server's renderer would return for a small mark).
 projection::AnchorMask rect_mask(const cv::Rect& r) {
   projection::AnchorMask m;

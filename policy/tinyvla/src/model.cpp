@@ -16,8 +16,8 @@ nn::Sequential conv_block(nn::Sequential seq, int in, int out, int kernel, int s
 }
 // A window's encoder. In: RGB + the window's CoordConv channels. The fovea's: one stride-2 convolution,
 // then full resolution: cells of 2 frame pixels (0.7 cm on the table), for the last centimetre. The
-// mark window's (second_stride 2): cells of 4 frame pixels, at a quarter of the cost: it is there to
-// tell what the mark is on (a handle, a rim, which part), not to place the fingers.
+// mark window's (second_stride 2): cells of 4 frame pixels, at about a third of the multiply-adds: it is
+// there to tell what the mark is on (a handle, a rim, which part), not to place the fingers.
 nn::Sequential window_encoder(int second_stride) {
   nn::Sequential fe;
   fe = conv_block(fe, 5, kFoveaChannels1, 5, 2);

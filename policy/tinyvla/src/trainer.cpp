@@ -140,18 +140,20 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
         ep.keypoint_targets.empty() ? no_keypoint_targets() : ep.keypoint_targets[static_cast<std::size_t>(t)];
     for (int i = 0; i < 2 * kKeypointTargets; ++i)
       m_acc[b][i] = m[static_cast<std::size_t>(i)] + 2.0f * float(i % 2 ? dy : dx) / float(S);
-    if (F > 0) {
-      // The window's own random shift: a sub-window of the stored one (margin pixels each side).
+    // A window's own random shift: where its sub-window starts in the stored one (margin pixels each
+    // side; the same margin for the fovea and the mark window).
+    auto window_shift = [&] {
       const int margin = data_.fovea.margin;
-      int ox = margin, oy = margin;
-      if (augment && margin > 0) {
-        std::uniform_int_distribution<int> s(0, 2 * margin);
-        ox = s(rng_);
-        oy = s(rng_);
-      }
+      if (!augment || margin == 0) return cv::Point(margin, margin);
+      std::uniform_int_distribution<int> s(0, 2 * margin);
+      const int ox = s(rng_);
+      return cv::Point(ox, s(rng_));
+    };
+    if (F > 0) {
+      const cv::Point shift = window_shift();
       const auto ti = static_cast<std::size_t>(t);
-      put_image(ep.fovea[ti](cv::Rect(ox, oy, F, F)), b, fovea_u8);
-      const cv::Point origin = ep.fovea_origin[ti] + cv::Point(ox, oy);
+      put_image(ep.fovea[ti](cv::Rect(shift.x, shift.y, F, F)), b, fovea_u8);
+      const cv::Point origin = ep.fovea_origin[ti] + shift;
       const auto& cam = config_.fovea_camera.intrinsics;
       auto fm = fovea_marks.accessor<float, 2>();
       for (int k = 0; k < 2; ++k) {
@@ -161,15 +163,8 @@ void Trainer::fill_batch(const std::vector<Index>& batch, bool augment, Batch& o
       }
     }
     if (M > 0) {
-      // Its own shift, like the fovea's, within the same margin.
-      const int margin = data_.fovea.margin;
-      int ox = margin, oy = margin;
-      if (augment && margin > 0) {
-        std::uniform_int_distribution<int> s(0, 2 * margin);
-        ox = s(rng_);
-        oy = s(rng_);
-      }
-      put_image(ep.mark_window[static_cast<std::size_t>(t)](cv::Rect(ox, oy, M, M)), b, mark_u8);
+      const cv::Point shift = window_shift();
+      put_image(ep.mark_window[static_cast<std::size_t>(t)](cv::Rect(shift.x, shift.y, M, M)), b, mark_u8);
     }
     const Proprio p = proprio_.apply(ep.proprio[static_cast<std::size_t>(t)]);
     for (int i = 0; i < kProprioDims; ++i) p_acc[b][i] = p[i];

@@ -43,7 +43,7 @@
 //   * With mark_window_size (needs a fovea), a third encoder sees a window of the full-resolution frame
 //     centred on the grasp mark as the frame shows it (its green pixels, features.hpp
 //     mark_window_origin; after the grasp, on the TCP). It is the fovea's encoder with a second stride
-//     (cells of 4 frame pixels, a quarter of the cost) and its own weights: it is there to tell what the
+//     (cells of 4 frame pixels, about a third of its cost) and its own weights: it is there to tell what the
 //     mark is on, not to place the fingers. Why it was tried: a side grasp (pot and mug handles, the
 //     thermos body) starts by tilting the tool at the controller's limit from the first step, so which
 //     grasp the mark asks for is decided from the few 128² pixels around it, and the TCP's fovea is
