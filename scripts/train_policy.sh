@@ -107,17 +107,17 @@ if [[ "$fit" != "$train_min $more_min" ]]; then
        "one; --hours to allow more)" >&2
   train_min=${fit% *}; more_min=${fit#* }
 fi
+# The network and loss of both calls (the second must match the first to start from its weights).
+recipe=(--data "$out/data/all" --fovea 64 --gripper-change-weight 4 --epochs 60)
 step "train tinyvla from scratch for $train_min min -> $out/train"
 rm -rf "$out/train" "$out/train_more"
-"$spacevla" train --data "$out/data/all" --out "$out/train" --fovea 64 --gripper-change-weight 4 \
-  --epochs 60 --budget-min "$train_min" --seed 1
+"$spacevla" train "${recipe[@]}" --out "$out/train" --budget-min "$train_min" --seed 1
 checkpoint="$out/train/last"
 if awk -v m="$more_min" 'BEGIN { exit !(m > 0) }'; then
   # A second call from where the first ended, its learning rate decayed anew: measured, 20 more
   # minutes took the 50-minute model from 19 to 22 / 40 (assets/policies/README.md).
   step "train $more_min min more from $checkpoint -> $out/train_more"
-  "$spacevla" train --data "$out/data/all" --out "$out/train_more" --init "$checkpoint" --fovea 64 \
-    --gripper-change-weight 4 --epochs 60 --budget-min "$more_min" --seed 2
+  "$spacevla" train "${recipe[@]}" --out "$out/train_more" --init "$checkpoint" --budget-min "$more_min" --seed 2
   checkpoint="$out/train_more/last"
 fi
 total_min=$(minutes_since "$t0")

@@ -50,8 +50,8 @@ cv::Point window_origin_at(const projection::Camera& camera, Eigen::Vector2d uv,
 }  // namespace
 
 cv::Point fovea_origin(const projection::Camera& camera, const Eigen::Vector3d& p_world_tcp, int size, int margin) {
-  Eigen::Vector2d uv(std::nan(""), std::nan(""));
-  if (!camera.project_world(p_world_tcp, &uv)) uv = Eigen::Vector2d(std::nan(""), std::nan(""));
+  Eigen::Vector2d uv;
+  if (!camera.project_world(p_world_tcp, &uv)) uv.setConstant(std::nan(""));  // behind: the frame's centre
   return window_origin_at(camera, uv, size, margin);
 }
 

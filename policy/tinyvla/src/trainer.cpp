@@ -87,16 +87,16 @@ void Trainer::add_episode(EpisodeFrames episode) {
     throw std::invalid_argument("tinyvla: an added episode without one fovea window per image, for a fovea network");
   if (config_.mark_window_size > 0 && episode.mark_window.size() != episode.images.size())
     throw std::invalid_argument("tinyvla: an added episode without one mark window per image, for a mark-window network");
-  const int mark_side = config_.mark_window_size + 2 * data_.fovea.margin;
-  for (const auto& w : episode.mark_window)
-    if (w.rows != mark_side || w.cols != mark_side)
-      throw std::invalid_argument("tinyvla: an added episode's mark windows are " + std::to_string(w.cols) +
-                                  " px, this dataset's " + std::to_string(mark_side));
-  const int window = config_.fovea_size + 2 * data_.fovea.margin;
-  for (const auto& w : episode.fovea)
-    if (w.rows != window || w.cols != window)
-      throw std::invalid_argument("tinyvla: an added episode's fovea windows are " + std::to_string(w.cols) +
-                                  " px, this dataset's " + std::to_string(window));
+  // Stored windows are the network's side plus the shift margin on each side.
+  auto check_sides = [&](const std::vector<cv::Mat3b>& windows, int size, const char* what) {
+    const int side = size + 2 * data_.fovea.margin;
+    for (const auto& w : windows)
+      if (w.rows != side || w.cols != side)
+        throw std::invalid_argument(std::string("tinyvla: an added episode's ") + what + " windows are " +
+                                    std::to_string(w.cols) + " px, this dataset's " + std::to_string(side));
+  };
+  check_sides(episode.fovea, config_.fovea_size, "fovea");
+  check_sides(episode.mark_window, config_.mark_window_size, "mark");
   episode.train = true;
   data_.episodes.push_back(std::move(episode));
   rebuild_index();
