@@ -29,12 +29,14 @@
 #include "episode_json.hpp"
 #include "progress.hpp"
 #include "spacevla/anchor_server/engine.hpp"
+#include "spacevla/projection/asset_catalog.hpp"
 #include "spacevla/projection/image_io.hpp"
 #include "spacevla/projection/pose.hpp"
 #include "spacevla/loop/anchor_client.hpp"
 #include "spacevla/loop/anchor_marker.hpp"
 #include "spacevla/loop/episode_runner.hpp"
 #include "spacevla/loop/label_motion.hpp"
+#include "spacevla/sim_backend/simulator.hpp"
 #include "spacevla/wire/convert.hpp"
 
 namespace spacevla::experiments {
@@ -125,6 +127,7 @@ json config_json(const CollectOptions& o) {
   // Likewise recorded only when it differs from the expert's default.
   if (o.place_tolerance_m != sb::ExpertConfig{}.place_align_tol_m) config["place_tolerance_m"] = o.place_tolerance_m;
   if (o.depth) config["depth"] = true;
+  if (o.grasp != "any") config["grasp"] = o.grasp;
   return config;
 }
 
@@ -178,9 +181,48 @@ void validate(const CollectOptions& o) {
     throw std::invalid_argument("--place-tolerance: applies to the re-planning expert of DART collection only "
                                 "(set --dart-sigma-m / --dart-sigma-rad / --dart-false-close)");
   }
+  if (o.grasp != "any" && o.grasp != "side" && o.grasp != "top") {
+    throw std::invalid_argument("--grasp: '" + o.grasp + "' is not any, side or top");
+  }
   if (o.camera != "random") sb::parse_camera_motion(o.camera);  // throws naming the accepted ones
   loop::parse_mask_mode(o.mode);
 }
+
+// Episode index and attempt -> the seed it records (CollectOptions::grasp). The filtered episodes'
+// first seeds are found once, up front (plan_episode draws only: about a millisecond each); a retry's
+// seed, rarely needed, when it is.
+class SeedPlan {
+ public:
+  explicit SeedPlan(const CollectOptions& o) : o_(o) {
+    if (o.grasp == "any") return;
+    first_.reserve(static_cast<size_t>(o.episodes));
+    uint64_t s = o.seed;
+    for (int i = 0; i < o.episodes; ++i, ++s) {
+      s = next_drawing(s, 1);
+      first_.push_back(s);
+    }
+  }
+
+  uint64_t seed(int index, int attempt) const {
+    if (first_.empty()) return episode_seed(o_.seed, index, attempt);
+    uint64_t s = first_.at(static_cast<size_t>(index));
+    for (int a = 0; a < attempt; ++a) s = next_drawing(s + kAttemptStride, kAttemptStride);
+    return s;
+  }
+
+ private:
+  // The first of s, s + step, s + 2 step, ... whose episode has the asked grasp.
+  uint64_t next_drawing(uint64_t s, uint64_t step) const {
+    for (int scanned = 0; !seed_draws_grasp(s, o_.grasp, o_.assets_dir); s += step) {
+      // Side grasps are about a third of the draws: a thousand misses in a row is a broken catalog.
+      if (++scanned >= 1000) throw std::runtime_error("--grasp " + o_.grasp + ": no such grasp in 1000 seeds' episodes");
+    }
+    return s;
+  }
+
+  const CollectOptions& o_;
+  std::vector<uint64_t> first_;
+};
 
 bool demonstration_ok(const loop::EpisodeOutcome& r) { return r.clean_success() && r.actions_executed_as_given(); }
 
@@ -196,9 +238,9 @@ class Worker {
   // `created_utc` names the episode directories (the dataset's creation time: a resume names its
   // episodes as the interrupted run would have). Without anchors no anchor client is made at all.
   // `engine`: collect's own anchor server, called in process; null with --server (over gRPC).
-  Worker(const CollectOptions& o, anchor_server::AnchorEngine* engine, const std::string& address, int id,
-         std::string created_utc)
-      : options_(o), created_utc_(std::move(created_utc)), sim_(sim_options(o)) {
+  Worker(const CollectOptions& o, const SeedPlan& seeds, anchor_server::AnchorEngine* engine, const std::string& address,
+         int id, std::string created_utc)
+      : options_(o), seeds_(seeds), created_utc_(std::move(created_utc)), sim_(sim_options(o)) {
     if (!o.anchors) return;
     client_ = engine != nullptr ? std::make_unique<AnchorClient>(*engine) : std::make_unique<AnchorClient>(address, o.token);
     // Scene ids carry the pid: two collects may share one --server.
@@ -235,7 +277,7 @@ class Worker {
 
   // One attempt into `dir`; true when the demonstration succeeded by the task rules.
   bool record(int index, int attempt, const fs::path& dir) {
-    const uint64_t seed = episode_seed(options_.seed, index, attempt);
+    const uint64_t seed = seeds_.seed(index, attempt);
     sb::EpisodeConfig config;
     config.seed = seed;
     config.camera_motion = camera_for(options_.camera, seed);
@@ -388,6 +430,7 @@ class Worker {
   }
 
   const CollectOptions& options_;
+  const SeedPlan& seeds_;
   const std::string created_utc_;
   sb::Simulator sim_;
   std::unique_ptr<AnchorClient> client_;  // null without anchors
@@ -599,6 +642,18 @@ uint64_t episode_seed(uint64_t base_seed, int index, int attempt) {
   return base_seed + static_cast<uint64_t>(index) + static_cast<uint64_t>(attempt) * kAttemptStride;
 }
 
+bool seed_draws_grasp(uint64_t seed, const std::string& kind, const std::string& assets_dir) {
+  if (kind == "any") return true;
+  if (kind != "side" && kind != "top") throw std::invalid_argument("grasp kind '" + kind + "' is not any, side or top");
+  sb::EpisodeConfig config;
+  config.seed = seed;
+  sb::SimOptions sim;
+  sim.assets_dir = assets_dir;
+  const sb::EpisodeInfo episode = sb::plan_episode(config, sim);
+  const bool side = pj::AssetCatalog(assets_dir).object(episode.object).grasp(episode.affordance).from_the_side();
+  return side == (kind == "side");
+}
+
 std::string episode_prefix(int index) {
   char name[32];
   std::snprintf(name, sizeof name, "episode_%04d", index);
@@ -644,6 +699,7 @@ CollectSummary run_collect(const CollectOptions& options) {
   write_text(config_path, config.dump(2) + "\n");
 
   const std::map<int, std::string> done = scan_episodes(out_dir);
+  const SeedPlan seeds(options);
   std::vector<int> pending;
   for (int i = 0; i < options.episodes; ++i) {
     if (!done.count(i)) pending.push_back(i);
@@ -679,7 +735,7 @@ CollectSummary run_collect(const CollectOptions& options) {
     std::exception_ptr failure;
     auto work = [&](int id) {
       try {
-        Worker worker(options, engine.get(), address, id, created_utc);
+        Worker worker(options, seeds, engine.get(), address, id, created_utc);
         for (size_t k; !stop && (k = next++) < pending.size();) {
           const int index = pending[k];
           const EpisodeResult outcome = worker.collect(index, out_dir);

@@ -7,7 +7,8 @@
 // failure, the object pushed before the grasp: EpisodeOutcome::clean_success, or an action the controller
 // could not execute as given: EpisodeOutcome::actions_executed_as_given) is re-drawn with the next
 // attempt's seed (base + i + attempt * 2^32), up to max_attempts; so episode i is deterministic for a
-// base seed, whatever the worker count or how often the job was interrupted.
+// base seed, whatever the worker count or how often the job was interrupted. With a grasp filter
+// (CollectOptions::grasp) the seeds are those of the asked kind, in the same order.
 //
 // Layout under out_dir:
 //   collect_config.json            the options that shape the data (a resume must match them) and
@@ -94,6 +95,12 @@ struct CollectOptions {
   // Also write each step's rendered depth (frames/depth/NNNN.png, image_io.hpp's 16-bit millimetres):
   // what a depth-using policy (tinyvla --depth) trains on. Recorded in collect_config.json only when on.
   bool depth = false;
+  // Only episodes whose seed draws a grasp of this kind: "any" (every seed), "side" (the gripper comes
+  // in from the side: projection::GraspAffordance::from_the_side) or "top" (every other). Episode i is
+  // then the i-th such seed from the base (its retries: the next such seeds of its attempt strides),
+  // so the layouts are the Simulator's own draws, just fewer kinds of them. Recorded in
+  // collect_config.json only when not "any".
+  std::string grasp = "any";
   std::string server;                  // host:port of a running anchor server; empty = start one in-process
   std::string token;
   std::string dataset_name = "spacevla_tabletop";
@@ -131,6 +138,9 @@ CollectSummary run_collect(const CollectOptions& options);
 // ascending.
 std::vector<int> train_episode_indices(int n, double train_fraction, uint64_t seed);
 uint64_t episode_seed(uint64_t base_seed, int index, int attempt);
+// Whether the Simulator's episode for `seed` (plan_episode: the object and affordance it draws) has a
+// grasp of `kind` ("any", "side", "top"); throws std::invalid_argument for another kind.
+bool seed_draws_grasp(uint64_t seed, const std::string& kind, const std::string& assets_dir);
 std::string episode_prefix(int index);  // "episode_0007"
 
 }  // namespace spacevla::experiments

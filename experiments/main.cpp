@@ -131,6 +131,12 @@ int main(int argc, char** argv) {
                           "distance). Under noise the default makes a tall object hanging from its top shuffle sideways "
                           "there instead of descending")
       ->capture_default_str();
+  collect_cmd->add_option("--grasp", collect.grasp,
+                          "only episodes whose seed draws this kind of grasp: any, side (the gripper comes in from the "
+                          "side: mug and pot handles, thermos body) or top (rims, the cap, the saucepan's handle); "
+                          "episode i is then the i-th such seed from --seed")
+      ->check(CLI::IsMember({"any", "side", "top"}))
+      ->capture_default_str();
   collect_cmd->add_flag("--depth", collect.depth,
                         "also write each step's depth (frames/depth/NNNN.png: 16-bit PNG, millimetres along the "
                         "optical axis, 0 = no surface), for a policy trained with depth (train --depth)");

@@ -16,7 +16,9 @@
 #include "collect.hpp"
 #include "dataset_stats.hpp"
 #include "episode_json.hpp"
+#include "spacevla/projection/asset_catalog.hpp"
 #include "spacevla/projection/overlay.hpp"
+#include "spacevla/sim_backend/simulator.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -419,6 +421,9 @@ TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
   o.dart_false_close = 1.5;
   EXPECT_NE(message(o).find("--dart-false-close: must be a probability in [0, 1]"), std::string::npos) << message(o);
   o = small("bad", 1);
+  o.grasp = "sideways";
+  EXPECT_NE(message(o).find("--grasp: 'sideways' is not any, side or top"), std::string::npos) << message(o);
+  o = small("bad", 1);
   o.place_tolerance_m = 0.01;  // without DART: the default expert never re-plans a placement
   EXPECT_NE(message(o).find("--place-tolerance: applies to the re-planning expert of DART"), std::string::npos)
       << message(o);
@@ -439,6 +444,7 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   EXPECT_EQ(config["dart_sigma_rad"], 0.01);
   EXPECT_FALSE(config.contains("place_tolerance_m")) << "the default is not recorded (older datasets resume as they are)";
   EXPECT_FALSE(config.contains("dart_false_close")) << "off is not recorded";
+  EXPECT_FALSE(config.contains("grasp")) << "every seed (--grasp any) is not recorded";
   const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
   ASSERT_EQ(dirs.size(), 1u);
   const std::vector<json> rows = read_jsonl(dirs.begin()->second / "trajectory.jsonl");
@@ -476,6 +482,52 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   other.dart_false_close = 0.5;
   EXPECT_THROW(ex::run_collect(other), std::runtime_error);
   fs::remove_all(o.out_dir);
+}
+
+// --grasp: only the seeds whose episode draws that kind of grasp, in seed order, and a retry on the
+// next such seed of its attempt stride; the kind is part of the dataset's options.
+TEST(Collect, AGraspFilterRecordsOnlyTheSeedsOfThatKindInOrder) {
+  // The expected seeds from the Simulator's own draws and the catalog, independently of collect's scan.
+  const spacevla::projection::AssetCatalog catalog(SPACEVLA_ASSETS_DIR);
+  auto side = [&](uint64_t seed) {
+    spacevla::sim_backend::EpisodeConfig config;
+    config.seed = seed;
+    spacevla::sim_backend::SimOptions sim;
+    sim.assets_dir = SPACEVLA_ASSETS_DIR;
+    const spacevla::sim_backend::EpisodeInfo e = spacevla::sim_backend::plan_episode(config, sim);
+    return catalog.object(e.object).grasp(e.affordance).from_the_side();
+  };
+  for (const std::string kind : {"side", "top"}) {
+    ex::CollectOptions o = small("grasp_" + kind, 3);
+    o.seed = 8480;  // 8480, 8481 and 8483 draw top-down grasps, 8482 a side one: each kind skips some
+    o.anchors = false;
+    o.camera = "static";
+    o.max_steps = 4;      // the layouts are the point: every attempt fails (and is kept, as failed)
+    o.max_attempts = 2;   // so each episode's record is its retry's
+    o.grasp = kind;
+    ex::run_collect(o);
+    EXPECT_EQ(read_json(fs::path(o.out_dir) / "collect_config.json")["grasp"], kind);
+    std::vector<uint64_t> first;
+    for (uint64_t s = o.seed; first.size() < 3; ++s) {
+      if (side(s) == (kind == "side")) first.push_back(s);
+    }
+    EXPECT_GT(first.back(), o.seed + 2) << kind << ": the base seeds must not all be of one kind";
+    const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
+    ASSERT_EQ(dirs.size(), 3u) << kind;
+    for (const auto& [index, dir] : dirs) {
+      const json meta = read_json(dir / "metadata.json");
+      uint64_t retry = first[index] + (uint64_t{1} << 32);
+      while (side(retry) != (kind == "side")) retry += uint64_t{1} << 32;
+      EXPECT_EQ(meta["attempt"], 1) << kind << " episode " << index;
+      EXPECT_EQ(meta["seed"].get<uint64_t>(), retry) << kind << " episode " << index;
+      EXPECT_EQ(catalog.object(meta["object"]).grasp(meta["affordance"]).from_the_side(), kind == "side")
+          << meta["object"] << "/" << meta["affordance"];
+    }
+    ex::CollectOptions other = o;
+    other.grasp = "any";
+    EXPECT_THROW(ex::run_collect(other), std::runtime_error) << "a resume must ask for the same kind";
+    fs::remove_all(o.out_dir);
+  }
 }
 
 // DART for the gripper: the false close is executed (executed_action's gripper closed) while the

@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <algorithm>
+#include <cmath>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "spacevla/projection/mesh.hpp"
 #include "spacevla/projection/ray_scene.hpp"
@@ -30,6 +34,25 @@ TEST(AssetCatalog, EveryObjectOffersTwoGraspsOnItsSurface) {
   EXPECT_EQ(catalog.object("mug").grasp("handle").p_object.x(), 0.075);
   EXPECT_THROW(catalog.object("mug").grasp("spout"), std::out_of_range);
   EXPECT_THROW(catalog.object("teapot"), std::out_of_range);
+}
+
+// Which grasps come in from the side (collect --grasp, the expert's tilt first): the handles of the
+// mug and the pot and the thermos body; rims, the cap and the saucepan's long handle from above.
+TEST(AssetCatalog, TheSideGraspsAreTheHandlesOfMugAndPotAndTheThermosBody) {
+  const pj::AssetCatalog catalog(SPACEVLA_ASSETS_DIR);
+  std::vector<std::string> side, top;
+  for (const auto& [name, object] : catalog.objects()) {
+    for (const pj::GraspAffordance& g : object.grasps) (g.from_the_side() ? side : top).push_back(name + "/" + g.name);
+  }
+  std::sort(side.begin(), side.end());
+  std::sort(top.begin(), top.end());
+  EXPECT_EQ(side, (std::vector<std::string>{"mug/handle", "pot/handle_neg_x", "pot/handle_pos_x", "thermos/body"}));
+  EXPECT_EQ(top, (std::vector<std::string>{"mug/rim", "saucepan/handle", "saucepan/rim", "thermos/cap"}));
+  pj::GraspAffordance g;
+  g.approach_object = pj::Vector3d(std::sqrt(0.5) + 1e-3, 0, std::sqrt(0.5) - 1e-3).normalized();
+  EXPECT_TRUE(g.from_the_side()) << "just under 45 deg from horizontal";
+  g.approach_object = pj::Vector3d(std::sqrt(0.5) - 1e-3, 0, std::sqrt(0.5) + 1e-3).normalized();
+  EXPECT_FALSE(g.from_the_side());
 }
 
 TEST(AssetCatalog, MissingOrBrokenManifestIsAClearError) {

@@ -3,6 +3,7 @@
 // origin is the centre of its top surface.
 #pragma once
 
+#include <cmath>
 #include <map>
 #include <stdexcept>
 #include <string>
@@ -16,6 +17,12 @@ struct GraspAffordance {
   std::string name;                       // e.g. "handle", "rim"
   Vector3d p_object = Vector3d::Zero();   // point on the surface, object frame, metres
   Vector3d approach_object = Vector3d::UnitZ();  // unit outward normal the gripper comes along
+
+  // A side grasp: the gripper comes in closer to horizontal than 45 deg (object upright): the mug's
+  // and pot's handles, the thermos body. The others come from above (rims, the cap, the saucepan's
+  // long handle).
+  bool from_the_side() const { return std::abs(approach_object.z()) < kSideGraspMaxApproachZ; }
+  static constexpr double kSideGraspMaxApproachZ = 0.7071;  // cos 45 deg
 };
 
 struct ObjectAsset {
