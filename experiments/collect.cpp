@@ -123,6 +123,7 @@ json config_json(const CollectOptions& o) {
     config["dart_sigma_m"] = o.dart_sigma_m;
     config["dart_sigma_rad"] = o.dart_sigma_rad;
     if (o.dart_false_close > 0) config["dart_false_close"] = o.dart_false_close;
+    if (o.dart_executable_only) config["dart_executable_only"] = true;
   }
   // Likewise recorded only when it differs from the expert's default.
   if (o.place_tolerance_m != sb::ExpertConfig{}.place_align_tol_m) config["place_tolerance_m"] = o.place_tolerance_m;
@@ -176,6 +177,9 @@ void validate(const CollectOptions& o) {
     std::snprintf(limit, sizeof limit, "%g", expert_defaults.place_retry_m);
     throw std::invalid_argument(std::string("--place-tolerance: must be in (0, ") + limit +
                                 "] m (beyond the expert's touch-down retry distance it could retry forever)");
+  }
+  if (o.dart_executable_only && o.dart_sigma_m == 0 && o.dart_sigma_rad == 0) {
+    throw std::invalid_argument("--dart-executable-only: applies to DART's motion noise (set --dart-sigma-m / --dart-sigma-rad)");
   }
   if (o.place_tolerance_m != expert_defaults.place_align_tol_m && !dart_enabled(o)) {
     throw std::invalid_argument("--place-tolerance: applies to the re-planning expert of DART collection only "
@@ -297,6 +301,7 @@ class Worker {
     run.noise.rotation_sigma_rad = options_.dart_sigma_rad;
     run.noise.false_close_probability = options_.dart_false_close;
     run.noise.seed = options_.seed;
+    run.noise.executable_only = options_.dart_executable_only;
 
     fs::create_directories(dir / "frames" / "raw");
     fs::create_directories(dir / "frames" / "marked");
@@ -425,6 +430,8 @@ class Worker {
                                                        : json(nullptr)},
                      {"events", events_json(ev)},
                      {"action_convention", kActionConvention}};
+    // Only with the option on, so that other datasets' files stay what they were.
+    if (options_.dart_executable_only) metadata["controller"]["noise_withheld_steps"] = result.noise_withheld_steps;
     write_text(dir / "metadata.json", metadata.dump(2) + "\n");
     return demonstration_ok(result);
   }

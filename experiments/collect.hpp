@@ -89,6 +89,10 @@ struct CollectOptions {
   // premature close, executed near the part before the grasp while the labels stay the expert's
   // (reopen, then on). 0: off. Recorded in collect_config.json only when on.
   double dart_false_close = 0;
+  // DART: perturb only motions the controller executes as given (loop::ExecutionNoise::
+  // executable_only): where the noise would push a step past a joint limit or a singularity, that
+  // step is executed clean. Recorded in collect_config.json only when on.
+  bool dart_executable_only = false;
   // DART's re-planning expert, the last place_align_m of a placement: it descends only with the
   // object's footprint centre this close to the place point (ExpertConfig::place_align_tol_m).
   double place_tolerance_m = sim_backend::ExpertConfig{}.place_align_tol_m;

@@ -125,6 +125,10 @@ int main(int argc, char** argv) {
     return std::string(text);
   }();
   collect_cmd->add_option("--dart-false-close", collect.dart_false_close, false_close_help)->capture_default_str();
+  collect_cmd->add_flag("--dart-executable-only", collect.dart_executable_only,
+                        "DART: perturb only motions the controller executes as given; where the noise would push a "
+                        "step past a joint limit or singularity (the side grasps' tilt and turn) that step runs clean, "
+                        "instead of the demonstration being re-drawn because its labels are not its motion");
   collect_cmd->add_option("--place-tolerance", collect.place_tolerance_m,
                           "DART: in the last 2 cm of a placement the re-planning expert descends only with the object's "
                           "footprint centre this close to the place point, metres (at most 0.01, its touch-down retry "

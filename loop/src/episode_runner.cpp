@@ -221,6 +221,16 @@ EpisodeOutcome EpisodeRunner::run(const sb::EpisodeConfig& config, ActionSource&
         const Eigen::Vector3d p_world_grasp = obs->T_world_object * sim_.episode().anchors.p_object_grasp;
         record.executed = noise->apply(clean, (obs->T_world_tcp.translation() - p_world_grasp).norm(),
                                        stage == policy::TaskStage::kPreGrasp);
+        if (options.noise.executable_only) {
+          auto as_given = [&](const policy::Action& a) {
+            const sb::StepResult r = sim_.controller().preview(a.data(), a.size());
+            return !r.clamped && !r.speed_limited && !r.target_reanchored;
+          };
+          if (!as_given(record.executed) && as_given(clean)) {
+            std::copy(clean.begin(), clean.begin() + policy::kGripper, record.executed.begin());
+            ++out.noise_withheld_steps;
+          }
+        }
       } else {
         record.executed = clean;
       }

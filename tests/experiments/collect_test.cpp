@@ -424,6 +424,10 @@ TEST(Collect, BadOptionsAreRejectedNamingTheOption) {
   o.grasp = "sideways";
   EXPECT_NE(message(o).find("--grasp: 'sideways' is not any, side or top"), std::string::npos) << message(o);
   o = small("bad", 1);
+  o.dart_false_close = 0.5;
+  o.dart_executable_only = true;  // the false close alone perturbs no motion
+  EXPECT_NE(message(o).find("--dart-executable-only: applies to DART's motion noise"), std::string::npos) << message(o);
+  o = small("bad", 1);
   o.place_tolerance_m = 0.01;  // without DART: the default expert never re-plans a placement
   EXPECT_NE(message(o).find("--place-tolerance: applies to the re-planning expert of DART"), std::string::npos)
       << message(o);
@@ -445,6 +449,7 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   EXPECT_FALSE(config.contains("place_tolerance_m")) << "the default is not recorded (older datasets resume as they are)";
   EXPECT_FALSE(config.contains("dart_false_close")) << "off is not recorded";
   EXPECT_FALSE(config.contains("grasp")) << "every seed (--grasp any) is not recorded";
+  EXPECT_FALSE(config.contains("dart_executable_only")) << "off is not recorded";
   const std::map<int, fs::path> dirs = episode_dirs(o.out_dir);
   ASSERT_EQ(dirs.size(), 1u);
   const std::vector<json> rows = read_jsonl(dirs.begin()->second / "trajectory.jsonl");
@@ -480,6 +485,9 @@ TEST(Collect, DartNoiseIsExecutedNotRecordedAndPartOfTheOptions) {
   EXPECT_THROW(ex::run_collect(other), std::runtime_error);
   other = o;
   other.dart_false_close = 0.5;
+  EXPECT_THROW(ex::run_collect(other), std::runtime_error);
+  other = o;
+  other.dart_executable_only = true;
   EXPECT_THROW(ex::run_collect(other), std::runtime_error);
   fs::remove_all(o.out_dir);
 }

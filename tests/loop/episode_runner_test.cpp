@@ -313,8 +313,9 @@ struct Rollout {
   std::vector<pol::Action> executed, labels;
 };
 
-Rollout run_expert(const sb::EpisodeConfig& config, const loop::ExecutionNoise& noise, int max_steps = 300) {
-  loop::ExpertSource expert;
+Rollout run_expert(const sb::EpisodeConfig& config, const loop::ExecutionNoise& noise, int max_steps = 300,
+                   const sb::ExpertConfig& expert_config = {}) {
+  loop::ExpertSource expert(expert_config);
   loop::RunOptions run;
   run.noise = noise;
   run.max_steps = max_steps;
@@ -382,6 +383,43 @@ TEST(EpisodeRunner, DartNoisePerturbsTheExecutedActionsReproduciblyAndKeepsTheLa
   loop::ExecutionNoise other = noise;
   other.seed = 8;
   EXPECT_NE(run_expert(seed, other, 40).executed, a.executed);
+}
+
+// ExecutionNoise::executable_only: a step whose perturbed motion the controller would not execute as
+// given (the clean one it would) runs clean. A mug handle's side grasp under collect's DART (seed
+// 8489, noise seed 8480) loses its demonstration to a re-anchored and a speed-limited step in the
+// tilt's turn without it; with it every step is executed as given, and exactly the withheld steps
+// run clean.
+TEST(EpisodeRunner, ExecutableOnlyNoiseRunsCleanWhereTheNoiseWouldPushPastTheReach) {
+  sb::ExpertConfig expert;  // collect's DART expert
+  expert.max_step_m = 0.007;
+  expert.plan_from_measured = true;
+  expert.place_align_tol_m = 0.01;
+  loop::ExecutionNoise noise;
+  noise.translation_sigma_m = 0.003;
+  noise.rotation_sigma_rad = 0.02;
+  noise.false_close_probability = 0.5;
+  noise.seed = 8480;
+  sb::EpisodeConfig config;
+  config.seed = 8489;
+  config.width = config.height = 16;
+  const Rollout plain = run_expert(config, noise, 300, expert);
+  ASSERT_EQ(simulator().episode().object + "/" + simulator().episode().affordance, "mug/handle");
+  EXPECT_FALSE(plain.outcome.actions_executed_as_given());
+  EXPECT_EQ(plain.outcome.noise_withheld_steps, 0);
+  noise.executable_only = true;
+  const Rollout only = run_expert(config, noise, 300, expert);
+  EXPECT_TRUE(only.outcome.actions_executed_as_given())
+      << only.outcome.reanchored_steps << " re-anchored, " << only.outcome.speed_limited_steps << " speed-limited";
+  EXPECT_TRUE(only.outcome.clean_success());
+  EXPECT_GT(only.outcome.noise_withheld_steps, 0);
+  int clean_steps = 0;
+  for (size_t k = 0; k < only.executed.size(); ++k) {
+    bool clean = true;
+    for (int i = 0; i < 6; ++i) clean = clean && only.executed[k][i] == only.labels[k][i];
+    clean_steps += clean;
+  }
+  EXPECT_EQ(clean_steps, only.outcome.noise_withheld_steps) << "noise is withheld only where it is counted";
 }
 
 // DART for the gripper: one false close per episode, near the part before the grasp, executed for

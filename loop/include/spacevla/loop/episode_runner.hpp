@@ -64,6 +64,13 @@ struct ExecutionNoise {
   double false_close_min_m = 0.02;
   double false_close_max_m = 0.08;
   uint64_t seed = 0;
+  // Perturb only what the controller executes as given: a perturbed motion that it would clamp,
+  // joint-speed scale or re-anchor (CartesianController::preview) where the actor's clean one it
+  // would not is executed clean instead (the false close still applies). Near the wrist's and
+  // elbow's limits (the side grasps' tilt and turn, a carry at the reach) noise of a few hundredths
+  // of a radian otherwise pushes a step the expert chose to be executable past them, and the
+  // demonstration is lost (its labels would not be its motion); the draws stay the same either way.
+  bool executable_only = false;
   bool enabled() const { return translation_sigma_m > 0 || rotation_sigma_rad > 0 || false_close_probability > 0; }
 };
 
@@ -115,6 +122,7 @@ struct EpisodeOutcome {
   int clamped_steps = 0;         // actions the controller had to clamp
   int reanchored_steps = 0;      // steps whose target the controller re-anchored (out of reach)
   int speed_limited_steps = 0;   // steps whose joint motion the controller scaled down
+  int noise_withheld_steps = 0;  // ExecutionNoise::executable_only: steps executed clean instead
   LabelMotionTracker label_motion;  // every executed action against the tcp motion that followed it
   int max_contacts = 0;          // most contacts in any observed state (the model's nconmax bounds it)
   int max_constraint_rows = 0;   // most constraint rows (njmax bounds them)
