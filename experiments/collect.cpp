@@ -193,8 +193,8 @@ void validate(const CollectOptions& o) {
 }
 
 // Episode index and attempt -> the seed it records (CollectOptions::grasp). The filtered episodes'
-// first seeds are found once, up front (plan_episode draws only: about a millisecond each); a retry's
-// seed, rarely needed, when it is.
+// first seeds are found once, up front (plan_episode's draws only, no simulation); a retry's seed
+// when it is needed.
 class SeedPlan {
  public:
   explicit SeedPlan(const CollectOptions& o) : o_(o) {
@@ -218,7 +218,7 @@ class SeedPlan {
   // The first of s, s + step, s + 2 step, ... whose episode has the asked grasp.
   uint64_t next_drawing(uint64_t s, uint64_t step) const {
     for (int scanned = 0; !seed_draws_grasp(s, o_.grasp, o_.assets_dir); s += step) {
-      // Side grasps are about a third of the draws: a thousand misses in a row is a broken catalog.
+      // Half the draws are side grasps: a thousand misses in a row is a broken catalog.
       if (++scanned >= 1000) throw std::runtime_error("--grasp " + o_.grasp + ": no such grasp in 1000 seeds' episodes");
     }
     return s;

@@ -223,8 +223,7 @@ EpisodeOutcome EpisodeRunner::run(const sb::EpisodeConfig& config, ActionSource&
                                        stage == policy::TaskStage::kPreGrasp);
         if (options.noise.executable_only) {
           auto as_given = [&](const policy::Action& a) {
-            const sb::StepResult r = sim_.controller().preview(a.data(), a.size());
-            return !r.clamped && !r.speed_limited && !r.target_reanchored;
+            return sim_.controller().preview(a.data(), a.size()).executed_as_given();
           };
           if (!as_given(record.executed) && as_given(clean)) {
             std::copy(clean.begin(), clean.begin() + policy::kGripper, record.executed.begin());

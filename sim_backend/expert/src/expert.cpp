@@ -239,7 +239,7 @@ Matrix3d ScriptedExpert::side_tilt_goal(Matrix3d* R_grasp, double radial_rad, co
 bool ScriptedExpert::executable(const Action& a) const {
   if (!controller_) return true;
   const StepResult r = controller_->preview(a);
-  if (r.clamped || r.speed_limited || r.target_reanchored) return false;
+  if (!r.executed_as_given()) return false;
   // The commanded tcp motion (FK of the joint command before -> after) must be the action: near a
   // singularity the damped IK leaves the command a fraction of a millimetre off the target, which is
   // fine as long as this step does not change that offset.

@@ -104,6 +104,10 @@ struct StepResult {
   bool target_reanchored = false;          // target was unreachable this step; now FK(q_cmd)
   // FK of the new joint command: where the step sends the tcp (the servos end the step there).
   Eigen::Isometry3d T_world_tcpCommand = Eigen::Isometry3d::Identity();
+
+  // The action is the motion that follows: nothing clamped, joint-speed scaled or re-anchored (what
+  // the expert commands, and what every step of a kept demonstration must be).
+  bool executed_as_given() const { return !clamped && !speed_limited && !target_reanchored; }
 };
 
 class CartesianController {
