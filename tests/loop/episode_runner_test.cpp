@@ -313,6 +313,14 @@ struct Rollout {
   std::vector<pol::Action> executed, labels;
 };
 
+// collect's DART expert: it re-plans from the measured state, at the demonstrations' step.
+sb::ExpertConfig dart_expert() {
+  sb::ExpertConfig e;
+  e.plan_from_measured = true;
+  e.max_step_m = 0.007;
+  return e;
+}
+
 Rollout run_expert(const sb::EpisodeConfig& config, const loop::ExecutionNoise& noise, int max_steps = 300,
                    const sb::ExpertConfig& expert_config = {}) {
   loop::ExpertSource expert(expert_config);
@@ -391,10 +399,8 @@ TEST(EpisodeRunner, DartNoisePerturbsTheExecutedActionsReproduciblyAndKeepsTheLa
 // tilt's turn without it; with it every step is executed as given, and exactly the withheld steps
 // run clean.
 TEST(EpisodeRunner, ExecutableOnlyNoiseRunsCleanWhereTheNoiseWouldPushPastTheReach) {
-  sb::ExpertConfig expert;  // collect's DART expert
-  expert.max_step_m = 0.007;
-  expert.plan_from_measured = true;
-  expert.place_align_tol_m = 0.01;
+  sb::ExpertConfig expert = dart_expert();
+  expert.place_align_tol_m = 0.01;  // the shipped recipe's
   loop::ExecutionNoise noise;
   noise.translation_sigma_m = 0.003;
   noise.rotation_sigma_rad = 0.02;
@@ -426,9 +432,7 @@ TEST(EpisodeRunner, ExecutableOnlyNoiseRunsCleanWhereTheNoiseWouldPushPastTheRea
 // its steps while the labels stay the re-planning expert's ("open"); the expert reopens, grasps and
 // places. Its draws are a stream of their own: the translation / rotation noise is unchanged.
 TEST(EpisodeRunner, AFalseCloseIsExecutedNearThePartWhileTheExpertLabelsTheReopening) {
-  sb::ExpertConfig measured;  // collect's DART expert
-  measured.plan_from_measured = true;
-  measured.max_step_m = 0.007;
+  const sb::ExpertConfig measured = dart_expert();
   loop::ExecutionNoise noise;
   noise.translation_sigma_m = 0.002;
   noise.rotation_sigma_rad = 0.01;
