@@ -15,6 +15,7 @@
 #include "spacevla/tinyvla/tinyvla_policy.hpp"
 #include "spacevla/tinyvla/checkpoint.hpp"
 #include "spacevla/tinyvla/dataset.hpp"
+#include "spacevla/tinyvla/training_memory.hpp"
 
 namespace spacevla::experiments {
 namespace fs = std::filesystem;
@@ -129,6 +130,10 @@ int run_train(const TrainCommandOptions& o) {
     std::cerr << "spacevla train: --mark-window needs --fovea (the window falls back to the TCP's image)\n";
     return 2;
   }
+  // A third more steps in the same budget: each step's tensors reuse the last step's memory instead of
+  // fresh pages from the kernel (training_memory.hpp, measured there).
+  if (!tinyvla::keep_freed_memory_for_reuse())
+    std::cerr << "spacevla train: the C library refused the heap settings; training runs, slower\n";
   torch::set_num_threads(std::max(1, o.threads));
   tinyvla::LoadedDataset data;
   const auto t0 = std::chrono::steady_clock::now();

@@ -8,6 +8,7 @@ add_library(spacevla_tinyvla STATIC
   src/checkpoint.cpp
   src/dataset.cpp
   src/trainer.cpp
+  src/training_memory.cpp
   src/tinyvla_policy.cpp
   src/backend.cpp)
 target_include_directories(spacevla_tinyvla PUBLIC include)

@@ -40,6 +40,10 @@ gtest_discover_tests(policy_python_example_tests TEST_PREFIX "policy." DISCOVERY
 add_executable(policy_tinyvla_tests tinyvla_test.cpp tinyvla_fovea_test.cpp tinyvla_mark_window_test.cpp)
 target_link_libraries(policy_tinyvla_tests PRIVATE spacevla_tinyvla GTest::gtest_main)
 gtest_discover_tests(policy_tinyvla_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS unit)
+# The trainer's heap setting is process-wide: its test runs in its own executable.
+add_executable(policy_training_memory_tests training_memory_test.cpp)
+target_link_libraries(policy_training_memory_tests PRIVATE spacevla_tinyvla GTest::gtest_main)
+gtest_discover_tests(policy_training_memory_tests TEST_PREFIX "policy." DISCOVERY_TIMEOUT 30 PROPERTIES TIMEOUT 60 LABELS unit)
 
 # policy_server --backend tinyvla: a missing or bad checkpoint is named before it listens.
 add_test(NAME policy.server_tinyvla_needs_a_checkpoint COMMAND policy_server --backend tinyvla --listen 127.0.0.1:0)
