@@ -6,9 +6,9 @@
 // 2026-12-25, 45 s from the shipped weights on data/clean200): 12.5 M minor page faults and 35 s of
 // 82 s CPU in the kernel, 186 samples/s; with keep_freed_memory_for_reuse() 0.6 M faults, 3 s,
 // 254 samples/s, alternated with the defaults on the idle VM (assets/policies/README.md). The bare
-// forward / backward of bench_tinyvla does not show it (no page faults there either way: its
-// tensors stay within glibc's dynamic threshold); the trainer's step, with its batch assembly,
-// augmentation and losses, does. The cost: the heap keeps its high-water mark until the process
+// forward / backward of bench_tinyvla does not show it (no page faults there either way); the
+// trainer's step does (strace: about four blocks of 32 MiB + 4 KiB per step, just above the
+// threshold's ceiling; which tensors they are is not narrowed down). The cost: the heap keeps its high-water mark until the process
 // ends, which for training is its working set anyway.
 #pragma once
 
