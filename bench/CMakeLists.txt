@@ -32,3 +32,6 @@ target_link_libraries(bench_policy PRIVATE spacevla_policy spacevla_projection n
 
 add_executable(bench_tinyvla bench_tinyvla.cpp)
 target_link_libraries(bench_tinyvla PRIVATE spacevla_tinyvla nlohmann_json::nlohmann_json)
+
+add_executable(bench_trainer bench_trainer.cpp)
+target_link_libraries(bench_trainer PRIVATE spacevla_tinyvla nlohmann_json::nlohmann_json)
