@@ -115,7 +115,7 @@ rm -rf "$out/train" "$out/train_more"
 checkpoint="$out/train/last"
 if awk -v m="$more_min" 'BEGIN { exit !(m > 0) }'; then
   # A second call from where the first ended, its learning rate decayed anew: measured, 20 more
-  # minutes took the 50-minute model from 19 to 22 / 40 (assets/policies/README.md).
+  # minutes took the 50-minute model from 45 to 55 / 80 fresh episodes (assets/policies/README.md).
   step "train $more_min min more from $checkpoint -> $out/train_more"
   "$spacevla" train "${recipe[@]}" --out "$out/train_more" --init "$checkpoint" --budget-min "$more_min" --seed 2
   checkpoint="$out/train_more/last"

@@ -8,9 +8,11 @@
 // network (2-core VM, 2026-12-25, 45 s from the shipped weights on data/clean200, alternated with
 // the defaults on the idle VM; assets/policies/README.md): 12.5 M minor page faults, 35 s of 82 s
 // CPU in the kernel, 186 samples/s with glibc's defaults; 0.6 M faults, 3 s, 254 samples/s with
-// keep_freed_memory_for_reuse(). bench_tinyvla's forward / backward makes no such block and shows
-// no difference (why is open). The cost: the heap keeps its high-water mark until the process ends,
-// which for training is its working set anyway.
+// keep_freed_memory_for_reuse(). bench/bench_trainer measures it on the Trainer's step (synthetic
+// data): 192 against 309 samples/s, 47,911 page faults a step against 0. bench_tinyvla's bare
+// forward / backward makes no such block and shows no difference (why is open). The cost: the
+// heap keeps its high-water mark until the process ends, which for training is its working set
+// anyway.
 #pragma once
 
 namespace spacevla::tinyvla {
