@@ -15,6 +15,7 @@
 #include "spacevla/tinyvla/checkpoint.hpp"
 #include "spacevla/tinyvla/model.hpp"
 #include "spacevla/tinyvla/tinyvla_policy.hpp"
+#include "tinyvla_bench_inputs.hpp"
 
 using namespace spacevla::tinyvla;
 using Clock = std::chrono::steady_clock;
@@ -52,12 +53,7 @@ double inference_ms(const TinyVlaConfig& config, int iterations) {
   ck.vocab.add("pick up the object by the green region and place it on the blue region");
   ck.config.vocab_size = ck.vocab.size();
   ck.unnorm_key = "bench";
-  nlohmann::json action = {{"q01", {-1, -1, -1, -1, -1, -1, 0}}, {"q99", {1, 1, 1, 1, 1, 1, 1}},
-                           {"mean", {0, 0, 0, 0, 0, 0, 0}},    {"std", {1, 1, 1, 1, 1, 1, 1}},
-                           {"min", {-1, -1, -1, -1, -1, -1, 0}}, {"max", {1, 1, 1, 1, 1, 1, 1}},
-                           {"mask", {true, true, true, true, true, true, false}}};
-  ck.statistics_json =
-      nlohmann::json{{"bench", {{"action", action}, {"num_transitions", 1}, {"num_trajectories", 1}}}}.dump();
+  ck.statistics_json = spacevla::bench::unit_action_statistics_json("bench");
   for (auto& s : ck.proprio.std) s = 1;
   ck.net = TinyVlaNet(ck.config);
   TinyVlaPolicyOptions po;
@@ -101,9 +97,7 @@ int main(int argc, char** argv) {
     c.vocab_size = 20;
     if (fovea > 0) {
       c.fovea_size = fovea;
-      // collect's static camera: 224², fovy 45°, 1 m from the table.
-      c.fovea_camera.intrinsics = {224, 224, 270.39, 270.39, 111.5, 111.5};
-      c.fovea_camera.T_world_cam.translation() = Eigen::Vector3d(0, -0.6, 0.8);
+      c.fovea_camera = spacevla::bench::static_camera();
     }
     c.mark_window_size = mark;
     const double sps = train_samples_per_s(c, steps, 64);

@@ -23,6 +23,7 @@
 
 #include "spacevla/tinyvla/trainer.hpp"
 #include "spacevla/tinyvla/training_memory.hpp"
+#include "tinyvla_bench_inputs.hpp"
 
 using namespace spacevla;
 using namespace spacevla::tinyvla;
@@ -41,15 +42,6 @@ Usage usage_now() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
   return {u.ru_minflt, double(u.ru_stime.tv_sec) + 1e-6 * double(u.ru_stime.tv_usec)};
-}
-
-// Statistics under the key "bench": actions in [-1, 1], the gripper unnormalised (OpenVLA's mask).
-std::string statistics_json() {
-  nlohmann::json action = {{"q01", {-1, -1, -1, -1, -1, -1, 0}}, {"q99", {1, 1, 1, 1, 1, 1, 1}},
-                           {"mean", {0, 0, 0, 0, 0, 0, 0}},    {"std", {1, 1, 1, 1, 1, 1, 1}},
-                           {"min", {-1, -1, -1, -1, -1, -1, 0}}, {"max", {1, 1, 1, 1, 1, 1, 1}},
-                           {"mask", {true, true, true, true, true, true, false}}};
-  return nlohmann::json{{"bench", {{"action", action}, {"num_transitions", 1}, {"num_trajectories", 1}}}}.dump();
 }
 
 // One episode of random frames, fovea windows, proprioception, labels (the gripper closing half-way)
@@ -91,13 +83,10 @@ nlohmann::json child(bool reuse, int steps) {
   config.fovea_size = kFovea;
   LoadedDataset data;
   data.unnorm_key = "bench";
-  data.statistics_json = statistics_json();
+  data.statistics_json = bench::unit_action_statistics_json("bench");
   data.statistics = policy::DatasetStatistics::parse(data.statistics_json, "bench");
   data.fovea = {kFovea, kMargin, 0};
-  projection::Camera camera;  // collect's static camera: 224², fovy 45°
-  camera.intrinsics = {224, 224, 270.39, 270.39, 111.5, 111.5};
-  camera.T_world_cam.translation() = Eigen::Vector3d(0, -0.6, 0.8);
-  data.camera = camera;
+  data.camera = bench::static_camera();  // the recording camera a fovea network needs
   std::mt19937 rng(1);
   data.episodes.push_back(random_episode(steps * kBatch, config.image_size, true, rng));
   data.episodes.push_back(random_episode(kValFrames, config.image_size, false, rng));
