@@ -239,9 +239,16 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--assets", train.assets_dir, "asset folder (closed-loop runs)");
   bool no_proprio = false;
   train_cmd->add_flag("--no-proprio", no_proprio, "image and instruction only (no TCP pose / gripper input)");
+  bool no_proprio_orientation = false;
+  train_cmd->add_flag("--no-proprio-orientation", no_proprio_orientation,
+                      "feed the TCP's position, gripper and stage but not its orientation, so that the network reads "
+                      "the tool's tilt and turn from the image (with the shipped recipe: no better in closed loop, "
+                      "assets/policies/README.md)")
+      ->excludes("--no-proprio");
   train_cmd->add_flag("--quiet", train.quiet, "no progress line");
   train_cmd->callback([&] {
     train.model.use_proprio = !no_proprio;
+    train.model.proprio_orientation = !no_proprio_orientation;
     train_exit = run_train(train);
   });
 

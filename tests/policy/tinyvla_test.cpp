@@ -1,7 +1,7 @@
 // tinyvla: the network's decoding matches OpenVLA's bins, the mixture head reaches sharp and saturated
 // targets, the keypoint loss puts keypoint 0 on a mark (shifted images included), the vocabulary and
-// checkpoints round-trip, bad checkpoints and inputs are named, and the policy's temporal ensemble is the
-// documented mean.
+// checkpoints round-trip, bad checkpoints and inputs are named, the policy's temporal ensemble is the
+// documented mean, and the tool's orientation can be withheld from the proprioception (and only it).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -526,5 +526,70 @@ TEST(TinyVlaDepth, CheckpointRoundTripsAndThePolicyWantsDepth) {
   in.depth_m = cv::Mat1f(in.rgb_marked.size(), 0.9f);
   in.depth_m(0, 0) = std::numeric_limits<float>::infinity();
   EXPECT_TRUE(policy::action_error(p.predict(in).action).empty());
+  fs::remove_all(dir);
+}
+
+namespace {
+Checkpoint without_orientation(uint64_t seed) {
+  Checkpoint ck = small_checkpoint(seed);
+  ck.config.proprio_orientation = false;
+  torch::manual_seed(seed);
+  ck.net = TinyVlaNet(ck.config);
+  return ck;
+}
+}  // namespace
+
+TEST(TinyVlaProprio, WithoutOrientationOnlyTheToolsRotationIsWithheld) {
+  Checkpoint off = without_orientation(7);
+  Checkpoint on = small_checkpoint(7);  // the same weights: the option adds no parameter
+  torch::manual_seed(11);
+  const auto images = torch::rand({2, 3, 32, 32});
+  const auto words = torch::ones({2, 4}, torch::kInt64);
+  const auto base = torch::randn({2, kProprioDims});
+  auto rotated = base.clone();
+  rotated.narrow(1, kProprioRotationFirst, kProprioRotationDims).add_(torch::randn({2, kProprioRotationDims}));
+  torch::NoGradGuard no_grad;
+  for (const auto& a : on.net->named_parameters())
+    EXPECT_TRUE(torch::equal(a.value(), off.net->named_parameters()[a.key()])) << a.key();
+  auto out = [&](Checkpoint& ck, const torch::Tensor& proprio) { return ck.net->forward(images, proprio, words); };
+  // Off: a different tool orientation gives exactly the same actions...
+  EXPECT_TRUE(torch::equal(out(off, base), out(off, rotated)));
+  // ...while the position, the gripper and the stage still reach them.
+  for (int i : {0, 1, 2, kProprioGripper, kProprioDims - 1}) {
+    auto moved = base.clone();
+    moved.select(1, i).add_(1.0);
+    EXPECT_GT((out(off, base) - out(off, moved)).abs().max().item<float>(), 1e-6f) << "proprio " << i;
+  }
+  // On (the default), the orientation reaches them.
+  EXPECT_GT((out(on, base) - out(on, rotated)).abs().max().item<float>(), 1e-6f);
+  // Without proprioception there is nothing to withhold: refused by name.
+  TinyVlaConfig bad = off.config;
+  bad.use_proprio = false;
+  try {
+    TinyVlaNet net(bad);
+    FAIL() << "built a network withholding the orientation of no proprioception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("proprio_orientation"), std::string::npos) << e.what();
+  }
+}
+
+TEST(TinyVlaProprio, TheOptionRoundTripsAndOldCheckpointsKeepTheirForm) {
+  EXPECT_FALSE(config_to_json(small_checkpoint().config).contains("proprio_orientation"));
+  EXPECT_TRUE(config_from_json(config_to_json(small_checkpoint().config)).proprio_orientation);
+  const fs::path dir = temp_dir("orientation");
+  save_checkpoint(without_orientation(3), dir.string());
+  std::ifstream f(dir / "tinyvla.json");
+  const auto j = nlohmann::json::parse(f);
+  EXPECT_EQ(j.at("config").at("proprio_orientation"), false);
+  Checkpoint back = load_checkpoint(dir.string());
+  EXPECT_FALSE(back.config.proprio_orientation);
+  // The served policy withholds it too: two tool orientations, one action.
+  TinyVlaPolicyOptions no_ensemble;
+  no_ensemble.temporal_ensemble = false;
+  TinyVlaPolicy p(std::move(back), no_ensemble);
+  auto a = input_with(40, 0, ""), b = a;
+  b.robot->T_world_tcp.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  const auto oa = p.predict(a), ob = p.predict(b);
+  for (std::size_t d = 0; d < policy::kActionSize; ++d) EXPECT_DOUBLE_EQ(oa.action[d], ob.action[d]) << d;
   fs::remove_all(dir);
 }

@@ -15,6 +15,8 @@ json config_to_json(const TinyVlaConfig& c) {
           {"hidden", c.hidden},         {"mixture_components", c.mixture_components},
           {"word_dim", c.word_dim},     {"vocab_size", c.vocab_size},
           {"use_proprio", c.use_proprio},       {"keypoint_log_temperature", c.keypoint_log_temperature}};
+  // Only when off: the checkpoints made before the option existed keep their exact form.
+  if (!c.proprio_orientation) j["proprio_orientation"] = false;
   // Only when on: the checkpoints made before depth existed keep their exact form.
   if (c.use_depth) {
     j["use_depth"] = true;
@@ -45,6 +47,7 @@ TinyVlaConfig config_from_json(const json& j) {
     c.vocab_size = j.at("vocab_size").get<int>();
     c.use_proprio = j.at("use_proprio").get<bool>();
     c.keypoint_log_temperature = j.value("keypoint_log_temperature", 0.0);
+    c.proprio_orientation = j.value("proprio_orientation", true);
     c.use_depth = j.value("use_depth", false);
     if (c.use_depth) {
       c.tan_half_fov_x = j.at("tan_half_fov").at(0).get<double>();

@@ -1,5 +1,7 @@
 #include "spacevla/tinyvla/model.hpp"
 
+#include "spacevla/tinyvla/features.hpp"
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -51,6 +53,12 @@ TinyVlaNetImpl::TinyVlaNetImpl(const TinyVlaConfig& c) : config_(c) {
   words_ = register_module("words", nn::Embedding(nn::EmbeddingOptions(c.vocab_size, c.word_dim).padding_idx(0)));
   const int proprio_features = c.use_proprio ? 64 : 0;
   if (c.use_proprio) proprio_fc_ = register_module("proprio_fc", nn::Linear(kProprioDims, proprio_features));
+  if (!c.proprio_orientation) {
+    if (!c.use_proprio) throw std::invalid_argument("tinyvla: proprio_orientation off needs use_proprio (nothing to withhold)");
+    // A plain member, not a buffer: the weights file stays the same set of tensors either way.
+    proprio_mask_ = torch::ones({1, kProprioDims});
+    proprio_mask_.narrow(1, kProprioRotationFirst, kProprioRotationDims).zero_();
+  }
   const int point_features = c.use_depth ? 3 * c.keypoints : 0;
   int fovea_features = 0;
   if (c.fovea_size > 0) {
@@ -153,7 +161,8 @@ torch::Tensor TinyVlaNetImpl::forward(const torch::Tensor& images, const torch::
   auto mask = (words > 0).to(torch::kFloat).unsqueeze(-1);
   auto text = (words_->forward(words) * mask).sum(1) / mask.sum(1).clamp_min(1.0);
   std::vector<torch::Tensor> parts{kx, ky, pooled, text};
-  if (config_.use_proprio) parts.push_back(torch::relu(proprio_fc_->forward(proprio)));
+  if (config_.use_proprio)
+    parts.push_back(torch::relu(proprio_fc_->forward(config_.proprio_orientation ? proprio : proprio * proprio_mask_)));
   if (config_.use_depth) {
     // Each feature cell's point: its centre ray times its nearest depth. The nearest, not the mean:
     // a cell on a mug's handle or a pan's rim also covers the table behind it, and a mean would put

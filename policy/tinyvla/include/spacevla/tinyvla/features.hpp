@@ -24,6 +24,7 @@ namespace spacevla::tinyvla {
 
 using Proprio = std::array<float, kProprioDims>;
 inline constexpr int kProprioGripper = 9;  // the gripper opening's index in Proprio (below)
+inline constexpr int kProprioRotationFirst = 3, kProprioRotationDims = 6;  // R_world_tcp's x and y columns
 
 // What keypoints 0, 1 and 2 are taught to find in a frame (trainer.hpp mark_heatmap_loss): the grasp
 // mark's centre, the place mark's centre and the TCP's image, as {x0, y0, x1, y1, x2, y2} in

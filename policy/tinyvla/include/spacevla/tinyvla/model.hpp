@@ -74,6 +74,13 @@ struct TinyVlaConfig {
   int word_dim = 16;
   int vocab_size = 2;     // instruction_vocab.hpp: 0 padding, 1 unknown, then the words
   bool use_proprio = true;
+  // Off (needs use_proprio): the TCP's orientation (features.hpp: the 6 rotation entries) goes in as its
+  // training mean (zeros after standardisation) whatever it is, so the network must read the tool's
+  // tilt and turn from the image. The question it answers: in the demonstrations the orientation reached so far predicts the
+  // next rotation (a tilt under way goes on), so a network that sees it may learn the side grasp's
+  // "tilt or not" from the first frame of each episode alone. Measured with the shipped recipe
+  // (assets/policies/README.md): no better, and the near pots still do not tilt.
+  bool proprio_orientation = true;
   // Initial spatial-softmax temperature, as log(scale) on the keypoint maps. At 0 (scale 1) the maps
   // of a fresh network are nearly flat over the 32 x 32 cells, every keypoint sits at the image centre
   // and the image pathway learns slowly; a larger scale starts the keypoints peaked.
@@ -150,6 +157,7 @@ class TinyVlaNetImpl : public torch::nn::Module {
   torch::nn::Embedding words_{nullptr};
   torch::nn::Linear proprio_fc_{nullptr}, fc1_{nullptr}, fc2_{nullptr}, to_mixture_{nullptr};
   torch::Tensor mean_offsets_;               // (mixture_components,): spreads the components' initial means
+  torch::Tensor proprio_mask_;               // (1, kProprioDims): 0 on what proprio_orientation withholds
   torch::Tensor coords_;                     // (1, 2, S, S) CoordConv channels
   torch::Tensor rays_;                       // use_depth: (1, 2, S, S) x / z and y / z of each pixel's ray
   torch::nn::Sequential fovea_encoder_{nullptr};
