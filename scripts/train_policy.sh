@@ -2,7 +2,8 @@
 # One command for the anchors policy from nothing: set up, build, collect the demonstrations, train
 # tinyvla from scratch for 50 min and 20 more (less if collect + train would not fit in --hours, 2 by
 # default), then measure it in closed loop on fresh seeds. With the defaults it is the command that made the
-# shipped assets/policies/tinyvla_anchors (that README: figures and times).
+# shipped assets/policies/tinyvla_anchors (that README: figures and times) with the expert of commit
+# 5cd343f; since then the expert pitches side handles 40 deg below horizontal, so its collects differ.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 
@@ -14,8 +15,9 @@ Collects two sets of DART demonstrations with a false close (static camera, seed
 8000+N.., place tolerance 1 cm), joins them (bench/union_datasets.py), trains tinyvla from scratch
 (64-px fovea, gripper-change weight 4, seed 1) for 50 min, then 20 min more from its last
 checkpoint (seed 2), and rolls the final checkpoint out on fresh seeds (2000..). With the defaults
-this is how the shipped anchors policy was made: about 1.9 h for collect + train on the 2-core
-machine it was measured on. Everything goes under --out;
+this is how the shipped anchors policy was made (with the expert of commit 5cd343f: side handles
+horizontal; they are pitched 40 deg since, so the collects now differ): about 1.9 h for collect +
+train on the 2-core machine it was measured on. Everything goes under --out;
 an interrupted run resumes (collect resumes byte for byte, a finished one is not redone; training
 starts again).
 

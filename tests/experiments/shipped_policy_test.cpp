@@ -59,6 +59,9 @@ OfflineError offline_error_cm(const std::string& name, bool anchors, const std::
   loop::EpisodeRunner runner(sim, anchors ? &marker : nullptr);
   sim_backend::ExpertConfig expert_config;
   expert_config.max_step_m = 0.007;  // collect's default
+  // The shipped weights were trained on horizontal side grasps (the expert before side_pitch_rad):
+  // their labels are what this error is measured against.
+  expert_config.side_pitch_rad = 0;
   double sum = 0, still = 0;
   int n = 0;
   for (uint64_t seed : seeds) {

@@ -397,10 +397,12 @@ TEST(EpisodeRunner, DartNoisePerturbsTheExecutedActionsReproduciblyAndKeepsTheLa
 // given (the clean one it would) runs clean. A mug handle's side grasp under collect's DART (seed
 // 8489, noise seed 8480) loses its demonstration to a re-anchored and a speed-limited step in the
 // tilt's turn without it; with it every step is executed as given, and exactly the withheld steps
-// run clean.
+// run clean. Measured with the tool horizontal (side_pitch_rad 0): pitched, this grasp stays within
+// reach under that noise, so nothing would be withheld.
 TEST(EpisodeRunner, ExecutableOnlyNoiseRunsCleanWhereTheNoiseWouldPushPastTheReach) {
   sb::ExpertConfig expert = dart_expert();
   expert.place_align_tol_m = 0.01;  // the shipped recipe's
+  expert.side_pitch_rad = 0;
   loop::ExecutionNoise noise;
   noise.translation_sigma_m = 0.003;
   noise.rotation_sigma_rad = 0.02;

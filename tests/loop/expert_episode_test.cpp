@@ -239,3 +239,55 @@ TEST(ScriptedExpert, RecordedActionsAreTheExecutedMotion) {
   EXPECT_LE(percentile(labels.rotation_rad, 0.99), 0.01);
   EXPECT_LE(labels.max_drift_m, 0.01);
 }
+
+// ExpertConfig::side_pitch_rad: a side handle is grasped with the tool pitched that far below
+// horizontal, the thermos body (ExpertGrasp::pitch_side_approach false) with it horizontal, and 0
+// keeps the handle horizontal too. Read where the gripper first closes: the measured tool z's
+// vertical component is -sin(pitch). A pitch at which the tool would stop being a side grasp is
+// refused.
+TEST(ScriptedExpert, SideHandlesComeInPitchedAndTheBodyHorizontal) {
+  sb::Simulator& sim = simulator();
+  auto first_seed_with = [&](const std::string& object, const std::string& affordance) {
+    for (uint64_t seed = kFirstSeed; seed < kFirstSeed + 200; ++seed) {
+      sb::EpisodeConfig config;
+      config.seed = seed;
+      config.width = config.height = 16;
+      sim.reset(config);
+      if (sim.episode().object == object && sim.episode().affordance == affordance) return seed;
+    }
+    ADD_FAILURE() << "no " << object << "/" << affordance << " among the seeds";
+    return kFirstSeed;
+  };
+  // The tool z's world z where the executed gripper command first closes (NaN if it never does).
+  auto tool_z_at_close = [&](uint64_t seed, double pitch_rad) {
+    sb::EpisodeConfig config;
+    config.seed = seed;
+    config.width = config.height = 16;
+    sb::ExpertConfig expert;
+    expert.side_pitch_rad = pitch_rad;
+    double z = std::nan("");
+    run_expert(sim, config, expert, [&](const loop::StepRecord& s) {
+      if (s.has_action && s.executed[6] == 0.0 && std::isnan(z)) z = s.obs.T_world_tcp.linear()(2, 2);
+    });
+    return z;
+  };
+  const double pitch = 40 * M_PI / 180;
+  const uint64_t pot = first_seed_with("pot", "handle_pos_x"), mug = first_seed_with("mug", "handle"),
+                 body = first_seed_with("thermos", "body");
+  for (uint64_t seed : {pot, mug}) {
+    EXPECT_NEAR(tool_z_at_close(seed, pitch), -std::sin(pitch), 0.05) << "handle, seed " << seed;
+    EXPECT_NEAR(tool_z_at_close(seed, 0.0), 0.0, 0.05) << "handle unpitched, seed " << seed;
+  }
+  EXPECT_NEAR(tool_z_at_close(body, pitch), 0.0, 0.05) << "thermos body, seed " << body;
+
+  sb::TabletopSpec spec;
+  spec.object = "mug";
+  sb::MjModelPtr m = sb::load_tabletop(spec);
+  const sb::TabletopIndices idx = sb::TabletopIndices::find(m.get());
+  const sb::ExpertGrasp handle = sb::expert_grasp_for(m.get(), idx, "handle");
+  EXPECT_TRUE(handle.pitch_side_approach);
+  EXPECT_FALSE(sb::expert_grasp_for(m.get(), idx, "rim").pitch_side_approach);
+  sb::ExpertConfig too_steep;
+  too_steep.side_pitch_rad = 0.8;  // past asin(0.7): the tool would read as top-down
+  EXPECT_THROW(sb::ScriptedExpert(m.get(), idx, handle, Vector3d(0.3, 0, 0.05), too_steep), std::invalid_argument);
+}

@@ -19,6 +19,7 @@ constexpr double kCapDepth = 0.01;
 constexpr double kSideHandleDepth = 0.006;  // loop handles, from the side
 constexpr double kBodyDepth = 0.025;        // thermos body, from the side
 constexpr double kSideToolZ = 0.7;          // |tool z . world z| below this: a side grasp
+constexpr double kSideApproachZ = 0.3;      // a grasp site whose approach's object-frame z is below this: a side site
 
 // Per-component extrinsic RPY of R = Rz(yaw) Ry(pitch) Rx(roll) (the controller's composition).
 Vector3d rpy_of(const Matrix3d& R) {
@@ -90,6 +91,7 @@ ExpertGrasp expert_grasp_for(const mjModel* m, const TabletopIndices& idx, const
   } else {  // from the side: across the vertical handle tube or the body
     g.closing_axis_object = perp(Vector3d::UnitZ().cross(approach));
     g.depth_m = handle ? kSideHandleDepth : kBodyDepth;
+    g.pitch_side_approach = handle;
   }
   return g;
 }
@@ -101,6 +103,17 @@ ScriptedExpert::ScriptedExpert(const mjModel* m, const TabletopIndices& idx, con
   if (!p_world_place_.allFinite()) throw std::invalid_argument("ScriptedExpert: non-finite place point");
   if (std::abs(grasp_.T_object_grasp.linear().determinant() - 1.0) > 1e-6)
     throw std::invalid_argument("ScriptedExpert: T_object_grasp is not a rotation");
+  if (!(cfg_.side_pitch_rad >= 0 && cfg_.side_pitch_rad < std::asin(kSideToolZ)))
+    throw std::invalid_argument("ScriptedExpert: side_pitch_rad must be in [0, asin(0.7)) (a side grasp stays one)");
+  // A side handle (approach horizontal in the object frame): turn the approach up about the closing
+  // axis (approach x object z, across the tube), so the tool points that far below horizontal. The
+  // closing axis and the grasp point stay.
+  const Vector3d approach_object = grasp_.T_object_grasp.linear().col(2);
+  if (grasp_.pitch_side_approach && std::abs(approach_object.z()) < kSideApproachZ && cfg_.side_pitch_rad > 0) {
+    const Vector3d axis = approach_object.cross(Vector3d::UnitZ()).normalized();
+    grasp_.T_object_grasp.linear() =
+        Eigen::AngleAxisd(cfg_.side_pitch_rad, axis).toRotationMatrix() * grasp_.T_object_grasp.linear();
+  }
   if (cfg_.max_step_m <= 0 || cfg_.max_step_m > 0.05 || cfg_.max_rot_rad <= 0 || cfg_.max_rot_rad > 0.2 ||
       cfg_.max_tilt_rad <= 0 || cfg_.max_tilt_rad > 0.2)
     throw std::invalid_argument("ScriptedExpert: step limits must be in (0, 0.05] m and (0, 0.2] rad");

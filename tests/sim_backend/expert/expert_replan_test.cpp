@@ -418,12 +418,15 @@ TEST(ExpertReplan, RegraspsADroppedObject) {
   EXPECT_EQ(t.bad_labels, 0);
 }
 
-// The side grasps' tilt (docs/DESIGN.md §3): from the same start pose, the tool tilts to horizontal
-// the same way whichever way the handle faces, in both modes; the turn about world z that follows
-// is what differs. Before the closing axis's sign was chosen on the tilt pose, handles facing away
-// from the tilt direction added a half turn about the tool axis, and the first steps' rotation
-// labels switched between unrelated axes (8 steps: [+0.30 +0.01 +0.01] rad against [-0.07 +0.42 -0.43]).
-// The rehearsal is off here so that every episode tilts the same direction (radial + 90 deg).
+// The side grasps' tilt (docs/DESIGN.md §3): from the same start pose, the tool tilts down to the
+// side pitch the same way whichever way the handle faces, in both modes; the turn about world z that
+// follows is what differs. Before the closing axis's sign was chosen on the tilt pose, handles facing
+// away from the tilt direction added a half turn about the tool axis, and the first steps' rotation
+// labels switched between unrelated axes (8 steps: [+0.30 +0.01 +0.01] rad against [-0.07 +0.42 -0.43],
+// cosine -0.2). The rehearsal is off here so that every episode tilts the same direction (radial +
+// 90 deg). The first steps also follow the radial direction as the tcp moves towards each handle's
+// pre-grasp point, a yaw of about +-0.1 rad in 8 steps; with the tool pitched 40 deg the tilt is 50
+// deg instead of 90, so that yaw weighs more: cosines 0.962-0.969 against the first episode's.
 TEST(ExpertReplan, SideGraspsTiltTheSameWayWhateverTheHandlesDirection) {
   sb::Simulator& sim = simulator();
   for (const bool measured : {false, true}) {
@@ -458,7 +461,7 @@ TEST(ExpertReplan, SideGraspsTiltTheSameWayWhateverTheHandlesDirection) {
     // within its speed limits is shrunk, translation and rotation together.
     for (const Vector3d& t : tilts) {
       EXPECT_GT(t.norm(), 0.2) << (measured ? "measured" : "default") << " mode: the tool tilts";
-      EXPECT_GT(t.normalized().dot(tilts[0].normalized()), 0.98)
+      EXPECT_GT(t.normalized().dot(tilts[0].normalized()), 0.95)
           << (measured ? "measured" : "default") << " mode: tilt " << t.transpose() << " against " << tilts[0].transpose();
     }
   }
@@ -485,6 +488,9 @@ TEST(ExpertReplan, DefaultModeIsTheDefaultAndIgnoresADrop) {
 // wedged askew in the open gripper. The thresholds sit at (DART: the 90 %) or just under
 // these figures. Re-measured 2026-12-21 after the side grasps' closing-axis sign moved to the tilt
 // pose: DART 28 / 30 (default 23), relabel 26 / 30 (default 11), hand-over 29, drop 26, clean 30.
+// And 2026-12-25 with the side handles pitched 40 deg (ExpertConfig::side_pitch_rad): DART 28,
+// relabel 27, hand-over 29, drop 25, clean 30 (the new mode; in a first try that pitched the thermos
+// body too, its two body seeds 1009 and 1018 failed in every mode, stuck at transit height).
 TEST(ExpertReplanSlow, DartNoise) {
   const int n = slow_episode_count();
   const Tally old_mode = dart(n, false), new_mode = dart(n, true);

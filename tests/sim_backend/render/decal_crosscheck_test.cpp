@@ -9,6 +9,7 @@
 #include <iostream>
 
 #include "spacevla/anchor_server/engine.hpp"
+#include "spacevla/projection/anchor_mask.hpp"
 #include "spacevla/projection/asset_catalog.hpp"
 #include "spacevla/projection/overlay.hpp"
 #include "spacevla/loop/episode_runner.hpp"
@@ -174,6 +175,10 @@ cv::Mat1b decode(const v1::PixelBox& b, uint32_t count, const google::protobuf::
 // passes in front of the marks (frames where the depth-less mask puts >= 5 of its pixels on robot
 // pixels, by MuJoCo's segmentation): there too the visible masks must agree (IoU >= 0.9), and the
 // pixels the arm covers must come back as hidden, not lost (visible + hidden = the depth-less mask).
+// Robot pixels of the mark's footprint whose surface lies inside the mark's sphere are left out of
+// the comparison: the pads at the grasp, which the server keeps marked by design. Seed 8's side
+// grasp, since side handles come in pitched 40 deg, puts 7-12 such pixels over its grasp mark at
+// steps 54-64 (IoU 0.62-0.75 with them counted).
 TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
   namespace sb = sim_backend;
   sb::Simulator sim;
@@ -182,7 +187,7 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
   eo.assets_dir = SPACEVLA_ASSETS_DIR;
   anchor_server::AnchorEngine engine(eo);
   sb::ExpertConfig expert;
-  int compared = 0, arm_in_front = 0, arm_compared = 0, footprint_mismatch = 0;
+  int compared = 0, arm_in_front = 0, arm_compared = 0, footprint_mismatch = 0, touching_pixels = 0;
   double min_iou = 1.0, min_iou_arm = 1.0;
   struct Ep {
     uint64_t seed;
@@ -261,7 +266,7 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
         const cv::Mat1b visible0 = decode(m0.bbox(), m0.pixel_count(), m0.rle_runs(), W, H);
         const cv::Mat1b hidden0 = decode(m0.hidden_bbox(), m0.hidden_pixel_count(), m0.hidden_rle_runs(), W, H);
         footprint_mismatch += cv::countNonZero((visible | hidden) != (visible0 | hidden0));
-        cv::Mat1b mujoco(H, W, uint8_t{0});
+        cv::Mat1b mujoco(H, W, uint8_t{0}), touching(H, W, uint8_t{0});
         int on_robot = 0;
         for (int v = 0; v < H; ++v) {
           for (int u = 0; u < W; ++u) {
@@ -269,22 +274,35 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
             const bool robot = body > 0 && body != sim.indices().object_body && body != sim.indices().table_body;
             on_robot += robot && visible0(v, u);
             const float z = obs.frame.depth_m(v, u);
-            // A mark belongs on the table or the object, never on the robot that covers them.
-            if (!std::isfinite(z) || body < 0 || robot) continue;
+            if (!std::isfinite(z) || body < 0) continue;
             const pj::Vector2d xy = obs.camera.normalized_from_pixel(pj::Vector2d(u, v));
             const pj::Vector3d p = obs.camera.T_world_cam * (z * pj::Vector3d(xy.x(), xy.y(), 1.0));
-            if ((p - anchors_world[k]).norm() <= radii[k]) mujoco(v, u) = 255;
+            const double r_m = (p - anchors_world[k]).norm();
+            // A mark belongs on the table or the object, never on the robot that covers them; but
+            // a robot surface inside the mark's sphere (a pad at the grasp) may lie within the
+            // server's depth tolerance of the surface it covers, which by design (anchor_mask.hpp:
+            // "a gripper pad touching the surface should not hide the anchor it is grasping")
+            // still shows the mark. Depth alone cannot tell those pixels apart: the footprint's
+            // ones are left out of the comparison.
+            if (robot) {
+              if (r_m <= radii[k] && (visible0(v, u) || hidden0(v, u))) touching(v, u) = 255;
+              continue;
+            }
+            if (r_m <= radii[k]) mujoco(v, u) = 255;
           }
         }
+        touching_pixels += cv::countNonZero(touching);
+        const cv::Mat1b compared_px = ~touching;
+        const cv::Mat1b visible_cmp = visible & compared_px;
         const int mujoco_count = cv::countNonZero(mujoco);
         const bool arm = on_robot >= 5;
         if (std::max<int>(mujoco_count, m.pixel_count()) < 20) {  // hidden or tiny: too few pixels for an IoU
-          EXPECT_LE(std::abs(mujoco_count - static_cast<int>(m.pixel_count())), 8)
+          EXPECT_LE(std::abs(mujoco_count - cv::countNonZero(visible_cmp)), 8)
               << "seed " << ep.seed << " step " << obs.step_index << " anchor " << k;
           arm_in_front += arm && m.hidden_pixel_count() > 0;
           continue;
         }
-        const double score = iou(visible, mujoco);
+        const double score = iou(visible_cmp, mujoco);
         ++compared;
         min_iou = std::min(min_iou, score);
         if (arm) {
@@ -309,7 +327,8 @@ TEST(DecalCrossCheck, SimulatorDepthHidesMarksBehindTheArm) {
   EXPECT_GE(arm_compared, 5) << "... and some of those marks must stay partly visible";
   std::cout << "simulator episodes: compared " << compared << " visible masks, lowest IoU " << min_iou << "; "
             << arm_in_front << " with the arm in front of the mark (" << arm_compared
-            << " of them partly visible, lowest IoU there " << min_iou_arm << ")\n";
+            << " of them partly visible, lowest IoU there " << min_iou_arm << "); " << touching_pixels
+            << " robot pixels of a footprint inside its mark's sphere left out\n";
 }
 
 }  // namespace

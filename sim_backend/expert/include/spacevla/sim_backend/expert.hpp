@@ -19,17 +19,20 @@
 //   * top-down point on the axis (thermos "cap"): free closing axis (the one nearest the current
 //     tool y, so the wrist does not turn).
 //   * side affordances (mug "handle", pot "handle_pos_x"/"handle_neg_x", thermos "body"): tool
-//     horizontal, pads close along object z x approach (across the vertical handle tube or the body).
+//     horizontal, pads close along object z x approach (across the vertical handle tube or the
+//     body); the handles' tool pitched ExpertConfig::side_pitch_rad below horizontal (the approach
+//     turned up about the closing axis).
 //
 // Phases (phase_name()):
 //   rise        tcp up to the transit height (object top + clearance_m, side grasps
 //               side_clearance_m) if it starts lower;
 //   transit     at the transit height to above the pre-grasp point, turning to the grasp orientation
-//               (side grasps: to the tool tilted horizontal, pointing side_tilt_rad counter-clockwise
-//               from the radial direction base -> tcp, which keeps the UR3's wrist above the tool
-//               instead of folding it under, into the table; of the closing axis's two signs the
-//               one whose tilt pose is nearest the tool, so from the same start every side grasp
-//               tilts the same way and only the turn depends on the handle);
+//               (side grasps: the tool tilted to horizontal, handles to side_pitch_rad below, pointing
+//               side_tilt_rad counter-clockwise from the radial direction base -> tcp, which keeps
+//               the UR3's wrist above the tool instead of folding it under, into the table; of
+//               the closing axis's two signs the one whose tilt pose is nearest the tool, so
+//               from the same start every side grasp tilts the same way and only the turn
+//               depends on the handle);
 //   turn        side grasps only: the tool turned about the world z axis to the grasp orientation;
 //   pregrasp    down to the pre-grasp pose: top-down grasps pregrasp_m out along the approach; side
 //               grasps pregrasp_side_m out along the approach AND as much up (straight out along an
@@ -149,6 +152,10 @@ struct ExpertGrasp {
   Eigen::Vector3d closing_axis_object = Eigen::Vector3d::Zero();
   // tcp (pads' centre) this far beyond the grasp point along -approach when closing.
   double depth_m = 0.02;
+  // A side handle (a vertical tube): the approach may come in pitched (ExpertConfig::side_pitch_rad).
+  // Not the thermos body: its grasp sits high on a tall object, where a pitched tool puts the wrist
+  // out of reach at transit height (every attempt failed, stuck in rise / transit).
+  bool pitch_side_approach = false;
 };
 
 // The grasp of an affordance of the loaded object (site "grasp_<affordance>"), with the closing axis
@@ -179,6 +186,19 @@ struct ExpertConfig {
   double retreat_m = 0.08;
   double retreat_up_m = 0.06;
   double side_tilt_rad = kPi / 2;  // side grasps: tilt the tool towards radial + this, then turn
+  // Side handles (ExpertGrasp::pitch_side_approach): the tool comes in pitched this far below
+  // horizontal (the site's horizontal approach turned up about the closing axis; the pads still
+  // close across the vertical tube). Horizontal, a side grasp whose tool points clockwise of the
+  // radial direction out from the base (handle facing that way, the object near the base) puts the
+  // wrist over the UR3's shoulder axis: in DART collects (seeds 7000.. and 7100.., side grasps
+  // only) 6 of 93 such attempts succeeded against 50 of 78 for the other side grasps, and the
+  // closed-loop policy grasped 4 of 17 of them. Pitched 40 deg the wrist sits higher and farther
+  // out: 38 of 71 (assets/policies/README.md "Side handles pitched 40°"). Less than 0.775 rad
+  // (44.4 deg), where the tool would stop counting as a side grasp (|tool z . world z| 0.7). The
+  // phases test that on the object's current pose, so at 40 deg an object tilted more than ~4 deg
+  // about the closing axis (one hanging from its handle) reads as a top-down grasp in that step;
+  // the figures above include whatever that does.
+  double side_pitch_rad = 40 * kPi / 180;
   // Side grasps: at the first act(), rehearse the grasp on a copy of mjData with a default
   // CartesianController for several tilt directions and keep the first that works.
   bool rehearse_side_grasps = true;
