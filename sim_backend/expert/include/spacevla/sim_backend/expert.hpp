@@ -190,7 +190,7 @@ struct ExpertConfig {
   // horizontal (the site's horizontal approach turned up about the closing axis; the pads still
   // close across the vertical tube). Horizontal, a side grasp whose tool points clockwise of the
   // radial direction out from the base (handle facing that way, the object near the base) puts the
-  // wrist over the UR3's shoulder axis: in DART collects (seeds 7000.. and 7100.., side grasps
+  // wrist near the UR3's shoulder axis: in DART collects (seeds 7000.. and 7100.., side grasps
   // only) 6 of 93 such attempts succeeded against 50 of 78 for the other side grasps, and the
   // closed-loop policy grasped 4 of 17 of them. Pitched 40 deg the wrist sits higher and farther
   // out: 38 of 71 (assets/policies/README.md "Side handles pitched 40°"). Less than 0.775 rad
